@@ -1,0 +1,61 @@
+"""The grasp set: every per-grasp quantity dgn-warp produces, as host arrays with the grasp as leading dimension.
+
+This is what synthesis returns, what the USD stage stores under ``/World/Grasps`` and what reading a stage gives
+back. Validation and evaluation fill the ``sim_*`` fields, ``max_penetration`` and ``q1``; fields not yet
+computed hold NaN (numbers) or False (flags).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+ENERGY_TERMS = ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")
+
+
+@dataclasses.dataclass(kw_only=True)
+class GraspSet:
+    """N grasps of one hand on one object. Shapes and units per field; the object frame is the world frame."""
+
+    hand: str  # hand name, e.g. "shadow"
+    joint_names: tuple[str, ...]  # (J,)
+    root_position: np.ndarray  # (N, 3) float32 [m], palm position
+    root_orientation: np.ndarray  # (N, 4) float32, palm orientation quaternion, real part first (w, x, y, z)
+    joint_positions: np.ndarray  # (N, J) float32 [rad]
+    energy: np.ndarray  # (N,) float32, weighted total energy
+    terms: dict[str, np.ndarray]  # name in ENERGY_TERMS -> (N,) float32, unweighted terms
+    passed_filter: np.ndarray  # (N,) bool
+    sim_success: np.ndarray | None = None  # (N,) bool, the paper's criterion
+    sim_success_strict: np.ndarray | None = None  # (N,) bool
+    object_displacement: np.ndarray | None = None  # (N,) float32 [m], worst of the 6 gravity directions
+    object_rotation: np.ndarray | None = None  # (N,) float32 [deg], worst of the 6
+    max_penetration: np.ndarray | None = None  # (N,) float32 [m]
+    q1: np.ndarray | None = None  # (N,) float32, Ferrari-Canny epsilon
+    contact_distance_max: np.ndarray | None = None  # (N,) float32 [m], max |d| of the final contact points
+
+    def __post_init__(self):
+        n = len(self.root_position)
+        for name in ("sim_success", "sim_success_strict"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros(n, dtype=bool))
+        for name in ("object_displacement", "object_rotation", "max_penetration", "q1", "contact_distance_max"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(n, np.nan, dtype=np.float32))
+
+    def __len__(self) -> int:
+        return len(self.root_position)
+
+    def subset(self, mask_or_index) -> "GraspSet":
+        """A new GraspSet with the grasps selected by a boolean mask or an index array."""
+        sel = np.asarray(mask_or_index)
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "terms":
+                out[f.name] = {k: a[sel] for k, a in v.items()}
+            elif isinstance(v, np.ndarray):
+                out[f.name] = v[sel]
+            else:
+                out[f.name] = v
+        return GraspSet(**out)
