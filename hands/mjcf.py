@@ -197,7 +197,8 @@ def read_mjcf(path: str, *, root_body: str, collision_class: str | None, visual_
         v["file"] = os.path.join(mesh_dir, f)
         v["scale"] = scale
 
-    # Fixed tendons of the form c0*q0 + c1*q1 in a narrow range couple two joints: q0 ~ -(c1/c0) q1.
+    # Fixed tendons of the form c0*q0 + c1*q1 in a narrow range couple two joints: q0 ~ -(c1/c0) q1, within a
+    # tolerance set by the tendon's range.
     couplings = []
     for t in tendons:
         (*pairs, (_, rng)) = t
@@ -205,7 +206,8 @@ def read_mjcf(path: str, *, root_body: str, collision_class: str | None, visual_
             lo, hi = (float(x) for x in rng.split())
             (ja, ca), (jb, cb) = pairs
             if hi - lo < 0.005 and ca * cb < 0:
-                couplings.append((j_names.index(ja), j_names.index(jb), -cb / ca))
+                # |ca qa + cb qb| <= (hi - lo) / 2  <=>  |qa - ratio qb| <= tolerance
+                couplings.append((j_names.index(ja), j_names.index(jb), -cb / ca, (hi - lo) / 2 / abs(ca)))
 
     return dict(
         link_names=tuple(link_names),

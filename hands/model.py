@@ -71,7 +71,8 @@ class HandModel:
     palm_center: np.ndarray  # (3,) [m] a point on the palm surface in the root frame
     visuals: tuple[VisualMesh, ...] = ()
     source: str = ""  # where the kinematics came from (file path or package resource)
-    couplings: tuple[tuple[int, int, float], ...] = ()  # (follower joint, leader joint, ratio): q_f ~ ratio * q_l
+    # (follower joint, leader joint, ratio, tolerance [rad]): |q_f - ratio * q_l| <= tolerance (tendon couplings)
+    couplings: tuple[tuple[int, int, float, float], ...] = ()
 
     @property
     def num_links(self) -> int:

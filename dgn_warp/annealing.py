@@ -1,0 +1,119 @@
+"""The annealing optimizer: RMSProp-scaled proposals, contact resampling and Metropolis acceptance.
+
+All state lives in device arrays allocated once per batch; :meth:`Annealer.step` launches a fixed sequence of
+kernels (proposal, resampling, forward, ``tape.backward``, acceptance, counter), so on CUDA the step is captured
+once in a CUDA graph and replayed. On CPU the same launches run directly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.energy import GraspEnergy
+from dgn_warp.kernels import annealing as K
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class AnnealingConfig:
+    """Optimizer parameters. Defaults follow the reference except where noted.
+
+    The reference decays the step size every 50 steps and the temperature every 30 steps over 6000 steps. When
+    the intervals are left as None they are scaled to the run's length, so a short run anneals over the same
+    range of step sizes and temperatures as the reference's full schedule.
+    """
+
+    steps: int = 6000
+    step_size: float = 0.005  # initial step, in units of the RMS-normalized gradient
+    step_decay: float = 0.95
+    step_interval: int | None = None  # steps between step-size decays; None -> 50 * steps / 6000
+    temperature: float = 18.0  # initial Metropolis temperature [energy units]
+    temperature_decay: float = 0.95
+    temperature_interval: int | None = None  # None -> 30 * steps / 6000
+    rmsprop_mu: float = 0.98  # weight of the newest squared gradient in the running mean (reference's value)
+    resample_probability: float = 0.5  # chance per step that each contact index is redrawn
+    n_contact: int = 4
+
+    def intervals(self) -> tuple[int, int]:
+        s = self.step_interval or max(1, round(50 * self.steps / 6000))
+        t = self.temperature_interval or max(1, round(30 * self.steps / 6000))
+        return int(s), int(t)
+
+
+class Annealer:
+    """Optimizes ``energy.n_grasp`` poses in place."""
+
+    def __init__(self, energy: GraspEnergy, config: AnnealingConfig, seed: int = 0):
+        self.energy = energy
+        self.config = config
+        self.seed = int(seed) % (2**30)
+        n, dev = energy.n_grasp, energy.device
+        D = energy.hand.hand.pose_dim
+        nc = config.n_contact
+        self.pose = wp.zeros((n, D), dtype=float, device=dev)
+        self.pose_prop = wp.zeros((n, D), dtype=float, device=dev, requires_grad=True)
+        self.grad = wp.zeros((n, D), dtype=float, device=dev)
+        self.ema = wp.zeros((n, D), dtype=float, device=dev)
+        self.contacts = wp.zeros((n, nc), dtype=int, device=dev)
+        self.contacts_prop = wp.zeros((n, nc), dtype=int, device=dev)
+        self.current_energy = wp.zeros(n, dtype=float, device=dev)
+        self.accepted = wp.zeros(n, dtype=int, device=dev)
+        self.step_counter = wp.zeros(1, dtype=int, device=dev)
+        self.tape = wp.Tape()
+        self._graph = None
+
+    def reset(self, pose: np.ndarray, contacts: np.ndarray) -> None:
+        """Load initial poses (n, D) and contact indices (n, n_contact); evaluate their energy and gradient."""
+        self.pose.assign(pose.astype(np.float32))
+        self.contacts.assign(contacts.astype(np.int32))
+        self.ema.zero_()
+        self.step_counter.zero_()
+        wp.copy(self.pose_prop, self.pose)
+        wp.copy(self.contacts_prop, self.contacts)
+        self._evaluate_proposal()
+        wp.copy(self.current_energy, self.energy.energy)
+        wp.copy(self.grad, self.pose_prop.grad)
+
+    def _evaluate_proposal(self) -> None:
+        tape = self.tape
+        tape.reset()
+        with tape:
+            e = self.energy.forward(self.pose_prop, self.contacts_prop)
+        tape.zero()
+        tape.backward(grads={e: self.energy.ones})
+
+    def _launch_step(self) -> None:
+        c, e, dev = self.config, self.energy, self.energy.device
+        n, D = self.pose.shape
+        s_int, t_int = c.intervals()
+        wp.launch(K.rmsprop_proposal, dim=(n, D), device=dev,
+                  inputs=[self.pose, self.grad, self.ema, self.step_counter, c.step_size, c.step_decay, s_int,
+                          c.rmsprop_mu], outputs=[self.pose_prop])
+        wp.launch(K.resample_contacts, dim=(n, c.n_contact), device=dev,
+                  inputs=[self.contacts, self.step_counter, self.seed, c.resample_probability,
+                          e.hand.cand_link.shape[0]], outputs=[self.contacts_prop])
+        self._evaluate_proposal()
+        wp.launch(K.metropolis_accept, dim=n, device=dev,
+                  inputs=[self.current_energy, e.energy, self.pose, self.pose_prop, self.grad, self.pose_prop.grad,
+                          self.contacts, self.contacts_prop, self.step_counter, self.seed, c.temperature,
+                          c.temperature_decay, t_int], outputs=[self.accepted])
+        wp.launch(K.advance, dim=1, device=dev, inputs=[self.step_counter])
+
+    def step(self) -> None:
+        """One optimizer step. On CUDA the first call captures a graph that later calls replay."""
+        if self.energy.device.is_cuda:
+            if self._graph is None:
+                with wp.ScopedCapture(device=self.energy.device) as cap:
+                    self._launch_step()
+                self._graph = cap.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._launch_step()
+
+    def final_evaluation(self) -> None:
+        """Evaluate the accepted poses so the energy buffers hold their terms."""
+        wp.copy(self.pose_prop, self.pose)
+        wp.copy(self.contacts_prop, self.contacts)
+        self.energy.forward(self.pose_prop, self.contacts_prop)

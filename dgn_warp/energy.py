@@ -1,0 +1,134 @@
+"""The grasp energy, evaluated for a batch of hand poses with all buffers allocated once.
+
+``GraspEnergy.forward`` launches the kernels of :mod:`dgn_warp.kernels.energy` in order; record it inside a
+``wp.Tape`` and call ``tape.backward(grads={energy.energy: ones})`` for dE/dpose. It allocates nothing, so it can
+be captured in a CUDA graph.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.hand_arrays import HandArrays
+from dgn_warp.kernels import energy as K
+from dgn_warp.kernels import fk, penetration
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EnergyWeights:
+    """E = fc*E_fc + dis*E_dis + pen*E_pen + spen*E_spen + joints*E_joints. Defaults are the paper's."""
+
+    fc: float = 1.0
+    dis: float = 100.0
+    pen: float = 100.0
+    spen: float = 10.0
+    joints: float = 1.0
+
+
+class ObjectArrays:
+    """The object on a device: a ``wp.Mesh`` (winding-number sign) and its surface samples."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None):
+        device = wp.get_device(device)
+        self.device = device
+        self.points = wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=device)
+        self.indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
+        self.mesh = wp.Mesh(points=self.points, indices=self.indices, support_winding_number=True)
+        self.surface_points = wp.array(np.asarray(surface_points, np.float32), dtype=wp.vec3, device=device)
+        self.radius = float(np.linalg.norm(vertices, axis=1).max())
+        self.lower = wp.vec3(*np.asarray(vertices).min(axis=0).tolist())
+        self.upper = wp.vec3(*np.asarray(vertices).max(axis=0).tolist())
+
+
+class GraspEnergy:
+    """Buffers and launches for the energy of ``n_grasp`` poses with ``n_contact`` sampled contacts each."""
+
+    TERMS = ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")
+
+    def __init__(self, hand: HandArrays, obj: ObjectArrays, n_grasp: int, n_contact: int = 4,
+                 weights: EnergyWeights = EnergyWeights()):
+        self.hand = hand
+        self.obj = obj
+        self.n_grasp = n_grasp
+        self.n_contact = n_contact
+        self.weights = weights
+        self.device = dev = hand.device
+        m = hand.hand
+        L, G, S = m.num_links, len(m.geom_names), len(m.sphere_radius)
+        z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=dev, requires_grad=True)  # noqa: E731
+        self.link_rot = z((n_grasp, L), wp.mat33)
+        self.link_pos = z((n_grasp, L), wp.vec3)
+        self.geom_rot = z((n_grasp, G), wp.mat33)
+        self.geom_pos = z((n_grasp, G), wp.vec3)
+        self.sphere_pos = z((n_grasp, S), wp.vec3)
+        self.contact_pos = z((n_grasp, n_contact), wp.vec3)
+        self.contact_dist = z((n_grasp, n_contact))
+        self.force_sum = z(n_grasp, wp.vec3)
+        self.torque_sum = z(n_grasp, wp.vec3)
+        self.E_fc = z(n_grasp)
+        self.E_dis = z(n_grasp)
+        self.E_pen = z(n_grasp)
+        self.E_spen = z(n_grasp)
+        self.E_joints = z(n_grasp)
+        self.energy = z(n_grasp)
+        self.ones = wp.ones(n_grasp, dtype=float, device=dev)
+        self.max_dist = 10.0 * obj.radius + 1.0  # far enough that every query finds the closest point
+        self._accumulated = (self.force_sum, self.torque_sum, self.E_dis, self.E_pen, self.E_spen, self.E_joints)
+
+    def forward(self, pose: wp.array, contact_idx: wp.array) -> wp.array:
+        """Energy (n_grasp,) of ``pose`` (n_grasp, 9 + J) with contacts ``contact_idx`` (n_grasp, n_contact)."""
+        h, n, dev = self.hand, self.n_grasp, self.device
+        for a in self._accumulated:
+            a.zero_()
+        L = h.hand.num_links
+        wp.launch(fk.forward_kinematics, dim=(n, L), device=dev,
+                  inputs=[pose, h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor],
+                  outputs=[self.link_rot, self.link_pos])
+        wp.launch(fk.geom_frames, dim=(n, h.geom_type.shape[0]), device=dev,
+                  inputs=[self.link_rot, self.link_pos, h.geom_link, h.geom_rot, h.geom_pos],
+                  outputs=[self.geom_rot, self.geom_pos])
+        wp.launch(fk.points_on_links, dim=(n, h.sphere_radius.shape[0]), device=dev,
+                  inputs=[self.link_rot, self.link_pos, h.sphere_link, h.sphere_center], outputs=[self.sphere_pos])
+        wp.launch(K.contact_terms, dim=(n, self.n_contact), device=dev,
+                  inputs=[self.obj.mesh.id, self.link_rot, self.link_pos, contact_idx, h.cand_link, h.cand_point,
+                          self.max_dist],
+                  outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum, self.E_dis])
+        wp.launch(K.force_closure, dim=n, device=dev, inputs=[self.force_sum, self.torque_sum], outputs=[self.E_fc])
+        wp.launch(K.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
+                  inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
+                          self.obj.surface_points], outputs=[self.E_pen])
+        wp.launch(K.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
+                  inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
+                          self.max_dist], outputs=[self.E_pen])
+        if h.sphere_pairs.shape[0] > 0:
+            wp.launch(K.self_penetration, dim=(n, h.sphere_pairs.shape[0]), device=dev,
+                      inputs=[self.sphere_pos, h.sphere_radius, h.sphere_pairs], outputs=[self.E_spen])
+        wp.launch(K.joint_limits, dim=(n, h.joint_lower.shape[0]), device=dev,
+                  inputs=[pose, h.joint_lower, h.joint_upper], outputs=[self.E_joints])
+        if h.coupling_ratio.shape[0] > 0:
+            wp.launch(K.joint_couplings, dim=(n, h.coupling_ratio.shape[0]), device=dev,
+                      inputs=[pose, h.coupling_follower, h.coupling_leader, h.coupling_ratio, h.coupling_tolerance],
+                      outputs=[self.E_joints])
+        w = self.weights
+        wp.launch(K.weighted_sum, dim=n, device=dev,
+                  inputs=[self.E_fc, self.E_dis, self.E_pen, self.E_spen, self.E_joints,
+                          w.fc, w.dis, w.pen, w.spen, w.joints], outputs=[self.energy])
+        return self.energy
+
+    def terms_numpy(self) -> dict[str, np.ndarray]:
+        return {t: getattr(self, t).numpy().copy() for t in self.TERMS}
+
+    def penetration_depth(self) -> np.ndarray:
+        """(n_grasp,) [m] max penetration of the last forward pass: object points in the hand, hand in the object."""
+        h, n, dev = self.hand, self.n_grasp, self.device
+        depth = wp.zeros(n, dtype=float, device=dev)
+        wp.launch(penetration.hand_penetration_depth, dim=(n, self.obj.surface_points.shape[0]), device=dev,
+                  inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, self.obj.surface_points],
+                  outputs=[depth])
+        wp.launch(penetration.sphere_depth, dim=(n, h.sphere_radius.shape[0]), device=dev,
+                  inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
+                          self.max_dist], outputs=[depth])
+        return depth.numpy()

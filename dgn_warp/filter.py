@@ -1,0 +1,34 @@
+"""The energy-threshold filter: which synthesized grasps are kept for validation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class FilterConfig:
+    """A grasp passes when every quantity is at or below its threshold.
+
+    max_contact_distance and max_penetration are geometric (metres) so they mean the same on every object
+    scale; the energy thresholds are in the energy terms' own units.
+    """
+
+    max_contact_distance: float = 0.005  # [m] largest |signed distance| of the n contacts to the surface
+    max_penetration: float = 0.005  # [m] deepest object point in the hand, or hand sphere in the object
+    max_e_fc: float = 0.5  # force-closure residual ||Gc||^2 (4 unit normals: 0 is perfect, 16 the worst)
+    max_e_spen: float = 0.005  # [m] summed self-penetration of the hand's spheres
+    max_e_joints: float = 0.02  # [rad] summed joint-limit and tendon-coupling violation
+
+
+def passes_filter(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
+                  config: FilterConfig = FilterConfig()) -> np.ndarray:
+    """(N,) bool. ``terms`` maps energy term names to (N,) arrays; distances are (N,) [m]."""
+    ok = np.isfinite(terms["E_fc"])
+    ok &= contact_distance_max <= config.max_contact_distance
+    ok &= penetration <= config.max_penetration
+    ok &= terms["E_fc"] <= config.max_e_fc
+    ok &= terms["E_spen"] <= config.max_e_spen
+    ok &= terms["E_joints"] <= config.max_e_joints
+    return ok

@@ -1,0 +1,103 @@
+"""A :class:`~dgn_warp.hands.HandModel` uploaded to a Warp device, in the layout the kernels expect."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.hands import HandModel
+from dgn_warp.hands.kinematics import quat_to_matrix
+from dgn_warp.kernels.fk import MAX_CHAIN
+
+
+def link_chains(hand: HandModel) -> np.ndarray:
+    """(L, MAX_CHAIN) int32: for each link, the links from the root's child down to itself, -1 padded."""
+    out = np.full((hand.num_links, int(MAX_CHAIN)), -1, dtype=np.int32)
+    for li in range(hand.num_links):
+        chain = []
+        a = li
+        while a > 0:
+            chain.append(a)
+            a = int(hand.link_parent[a])
+        chain.reverse()
+        if len(chain) > int(MAX_CHAIN):
+            raise ValueError(f"hand '{hand.name}': link chain of {hand.link_names[li]} is longer than {MAX_CHAIN}")
+        out[li, : len(chain)] = chain
+    return out
+
+
+def geom_bounds(hand: HandModel) -> np.ndarray:
+    """(G,) [m] bounding-sphere radius of each collision primitive about its centre."""
+    s = hand.geom_size
+    return np.where(hand.geom_type == 0, s[:, 0] + s[:, 1],
+                    np.where(hand.geom_type == 1, np.linalg.norm(s, axis=1), s[:, 0])) + 1e-4
+
+
+@dataclasses.dataclass
+class HandArrays:
+    hand: HandModel
+    device: wp.context.Device
+    link_chain: wp.array
+    offset_rot: wp.array
+    offset_pos: wp.array
+    link_joint: wp.array
+    joint_axis: wp.array
+    joint_anchor: wp.array
+    joint_lower: wp.array
+    joint_upper: wp.array
+    geom_link: wp.array
+    geom_rot: wp.array
+    geom_pos: wp.array
+    geom_type: wp.array
+    geom_size: wp.array
+    geom_bound: wp.array
+    cand_link: wp.array
+    cand_point: wp.array
+    sphere_link: wp.array
+    sphere_center: wp.array
+    sphere_radius: wp.array
+    sphere_pairs: wp.array
+    coupling_follower: wp.array
+    coupling_leader: wp.array
+    coupling_ratio: wp.array
+    coupling_tolerance: wp.array
+
+    @classmethod
+    def upload(cls, hand: HandModel, device=None) -> "HandArrays":
+        device = wp.get_device(device)
+        f32 = np.float32
+
+        def arr(a, dtype):
+            return wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)
+
+        c = np.array(hand.couplings, dtype=np.float64).reshape(-1, 4)
+        return cls(
+            hand=hand,
+            device=device,
+            link_chain=arr(link_chains(hand), int),
+            offset_rot=arr(quat_to_matrix(hand.link_offset_quat).astype(f32), wp.mat33),
+            offset_pos=arr(hand.link_offset_pos.astype(f32), wp.vec3),
+            link_joint=arr(hand.link_joint.astype(np.int32), int),
+            joint_axis=arr(hand.joint_axis.astype(f32), wp.vec3),
+            joint_anchor=arr(hand.joint_pos.astype(f32), wp.vec3),
+            joint_lower=arr(hand.joint_lower.astype(f32), float),
+            joint_upper=arr(hand.joint_upper.astype(f32), float),
+            geom_link=arr(hand.geom_link.astype(np.int32), int),
+            geom_rot=arr(quat_to_matrix(hand.geom_quat).astype(f32), wp.mat33),
+            geom_pos=arr(hand.geom_pos.astype(f32), wp.vec3),
+            geom_type=arr(hand.geom_type.astype(np.int32), int),
+            geom_size=arr(hand.geom_size.astype(f32), wp.vec3),
+            geom_bound=arr(geom_bounds(hand).astype(f32), float),
+            cand_link=arr(hand.contact_link.astype(np.int32), int),
+            cand_point=arr(hand.contact_point.astype(f32), wp.vec3),
+            sphere_link=arr(hand.sphere_link.astype(np.int32), int),
+            sphere_center=arr(hand.sphere_center.astype(f32), wp.vec3),
+            sphere_radius=arr(hand.sphere_radius.astype(f32), float),
+            sphere_pairs=arr(hand.sphere_pairs.astype(np.int32), int),
+            coupling_follower=arr(c[:, 0].astype(np.int32), int),
+            coupling_leader=arr(c[:, 1].astype(np.int32), int),
+            coupling_ratio=arr(c[:, 2].astype(f32), float),
+            coupling_tolerance=arr(c[:, 3].astype(f32), float),
+        )

@@ -1,0 +1,130 @@
+"""Initial hand poses: palms on the object's convex hull, facing it within a cone, joints jittered.
+
+The palm's facing direction and reach come from the hand description (``palm_normal``, ``palm_center`` and the
+canonical pose), so a new hand needs no hand-specific initialization code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from dgn_warp.hands import HandModel
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class InitConfig:
+    """Initialization parameters.
+
+    The reference inflates the hull by 0.2 m and backs the palm off 0.2–0.3 m, sized for 6000 steps. Here the
+    back-off is measured from the hull to the hand's *nearest geometry* (its reach in front of the palm, computed
+    from the canonical pose), so the hand starts just clear of the object whatever its size.
+    """
+
+    backoff: tuple[float, float] = (0.005, 0.025)  # [m] gap between hull and the hand's front, uniform in range
+    cone_half_angle: float = math.pi / 6  # [rad] jitter of the approach direction about the inward hull normal
+    joint_jitter: float = 0.1  # truncated-normal sigma as a fraction of each joint's range
+    hull_samples: int = 4000  # hull surface samples the palm anchors are spread over
+
+
+def hand_reach(hand: HandModel) -> float:
+    """[m] how far the canonical hand's geometry extends in front of the palm centre along the palm normal."""
+    R, p = link_transforms(hand, hand.canonical_joints)
+    reach = 0.0
+    for g in range(len(hand.geom_names)):
+        li = hand.geom_link[g]
+        c = R[li] @ hand.geom_pos[g] + p[li]
+        Rg = R[li] @ quat_to_matrix(hand.geom_quat[g])
+        s = hand.geom_size[g]
+        if hand.geom_type[g] == 0:  # capsule: ends of the axis plus radius
+            ends = [c + Rg[:, 2] * s[1], c - Rg[:, 2] * s[1]]
+            ext = max(float((e - hand.palm_center) @ hand.palm_normal) for e in ends) + s[0]
+        elif hand.geom_type[g] == 1:
+            ext = float((c - hand.palm_center) @ hand.palm_normal) + float(np.abs(Rg.T @ hand.palm_normal) @ s)
+        else:
+            ext = float((c - hand.palm_center) @ hand.palm_normal) + s[0]
+        reach = max(reach, ext)
+    return reach
+
+
+def _rotation_aligning(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,3,3) rotations taking unit vectors a (3,) to b (N,3)."""
+    v = np.cross(a, b)
+    c = b @ a
+    k = np.zeros((len(b), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    k = k - k.transpose(0, 2, 1)
+    fac = 1.0 / np.maximum(1.0 + c, 1e-9)
+    R = np.eye(3)[None] + k + (k @ k) * fac[:, None, None]
+    # a == -b: rotate by pi about any axis perpendicular to a
+    flip = c < -1 + 1e-9
+    if flip.any():
+        perp = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
+        perp /= np.linalg.norm(perp)
+        R[flip] = 2 * np.outer(perp, perp) - np.eye(3)
+    return R
+
+
+def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(N,3,3) from unit axes (N,3) and angles (N,)."""
+    k = np.zeros((len(axis), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k = k - k.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3)[None] + s * k + (1 - c) * (k @ k)
+
+
+def initial_poses(hand: HandModel, object_vertices: np.ndarray, object_faces: np.ndarray, n: int,
+                  config: InitConfig = InitConfig(), seed: int = 0) -> np.ndarray:
+    """(n, 9 + J) float32 initial pose vectors [m, 6D rotation, rad]."""
+    import trimesh
+
+    from dgn_warp.hands.generate import farthest_point_sampling
+
+    rng = np.random.default_rng(seed)
+    hull = trimesh.Trimesh(object_vertices, object_faces, process=False).convex_hull
+    samples, face = trimesh.sample.sample_surface(hull, max(config.hull_samples, n), seed=int(rng.integers(2**31)))
+    pick = farthest_point_sampling(samples, n, seed=int(rng.integers(2**31)))
+    if len(pick) < n:
+        pick = rng.choice(len(samples), n)
+    anchor = samples[pick]
+    normal = hull.face_normals[face[pick]]  # outward
+
+    # approach direction: inward normal jittered uniformly within the cone's solid angle
+    cos_t = 1 - rng.uniform(0, 1, n) * (1 - math.cos(config.cone_half_angle))
+    theta = np.arccos(cos_t)
+    perp = np.cross(normal, rng.normal(size=(n, 3)))
+    perp /= np.linalg.norm(perp, axis=1, keepdims=True)
+    approach = np.einsum("nij,nj->ni", _axis_angle(perp, theta), -normal)
+
+    R = _rotation_aligning(hand.palm_normal, approach)
+    roll = _axis_angle(approach, rng.uniform(0, 2 * np.pi, n))
+    R = roll @ R
+
+    gap = rng.uniform(config.backoff[0], config.backoff[1], n)
+    back = hand_reach(hand) + gap
+    palm_centre = anchor - approach * back[:, None]
+    root = palm_centre - np.einsum("nij,j->ni", R, hand.palm_center)
+
+    lo, hi = hand.joint_lower, hand.joint_upper
+    sigma = config.joint_jitter * (hi - lo)
+    z = rng.normal(size=(n, hand.num_joints))
+    z = np.clip(z, -2, 2)  # truncate the normal at two sigma
+    joints = np.clip(hand.canonical_joints + z * sigma, lo, hi)
+
+    pose = np.concatenate([root, R[:, :, 0], R[:, :, 1], joints], axis=1)
+    return pose.astype(np.float32)
+
+
+def pose_to_root(pose: np.ndarray):
+    """Root position (N,3) [m], rotation matrices (N,3,3) and joints (N,J) from pose vectors (N, 9+J)."""
+    pose = np.asarray(pose, dtype=np.float64)
+    a, b = pose[:, 3:6], pose[:, 6:9]
+    c0 = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b - np.sum(c0 * b, axis=1, keepdims=True) * c0
+    c1 = b / np.linalg.norm(b, axis=1, keepdims=True)
+    c2 = np.cross(c0, c1)
+    return pose[:, :3], np.stack([c0, c1, c2], axis=2), pose[:, 9:]

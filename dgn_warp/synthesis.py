@@ -1,0 +1,128 @@
+"""End-to-end grasp synthesis for one hand and one object: initialize, anneal, evaluate, filter."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.annealing import Annealer
+from dgn_warp.config import SynthesisConfig
+from dgn_warp.energy import GraspEnergy, ObjectArrays
+from dgn_warp.filter import passes_filter
+from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.hand_arrays import HandArrays
+from dgn_warp.hands import HandModel
+from dgn_warp.hands.kinematics import matrix_to_quat
+from dgn_warp.initialization import initial_poses, pose_to_root
+
+
+@dataclasses.dataclass
+class SynthesisResult:
+    grasps: GraspSet
+    timings: dict[str, float]  # seconds per stage
+    device: str
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", disable=not enabled, dynamic_ncols=True, leave=True)
+
+
+def poses_to_grasps(hand: HandModel, pose: np.ndarray, energy: np.ndarray, terms: dict[str, np.ndarray],
+                    passed: np.ndarray, contact_distance_max: np.ndarray,
+                    penetration: np.ndarray | None = None) -> GraspSet:
+    root, R, joints = pose_to_root(pose)
+    q = matrix_to_quat(R)  # xyzw
+    return GraspSet(
+        hand=hand.name,
+        joint_names=hand.joint_names,
+        root_position=root.astype(np.float32),
+        root_orientation=np.concatenate([q[:, 3:], q[:, :3]], axis=1).astype(np.float32),
+        joint_positions=joints.astype(np.float32),
+        energy=energy.astype(np.float32),
+        terms={k: terms[k].astype(np.float32) for k in ENERGY_TERMS},
+        passed_filter=passed.astype(bool),
+        contact_distance_max=contact_distance_max.astype(np.float32),
+        max_penetration=None if penetration is None else penetration.astype(np.float32),
+    )
+
+
+def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig(), *, device=None,
+               progress: bool = True) -> SynthesisResult:
+    """Synthesize ``config.num_grasps`` grasps of ``hand`` on ``obj`` (an :class:`~dgn_warp.objects.ObjectAsset`).
+
+    Grasps are optimized in batches of ``config.batch_size``; each batch allocates its buffers once and runs the
+    whole schedule. Returns every grasp with its energy terms and filter flag.
+    """
+    from dgn_warp.objects import sample_surface_points
+
+    device = wp.get_device(device)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    surface = sample_surface_points(obj, config.object_points, seed=config.seed)
+    obj_arrays = ObjectArrays(obj.vertices, obj.faces, surface, device)
+    hand_arrays = HandArrays.upload(hand, device)
+    timings["setup"] = time.perf_counter() - t0
+
+    n_total = int(config.num_grasps)
+    batch = int(config.batch_size or n_total)
+    ac = config.annealing
+    results = []
+    t_init = t_opt = t_eval = 0.0
+    rng = np.random.default_rng(config.seed)
+    for b0 in range(0, n_total, batch):
+        n = min(batch, n_total - b0)
+        t = time.perf_counter()
+        pose0 = initial_poses(hand, obj.vertices, obj.faces, n, config.init, seed=config.seed + b0)
+        contacts0 = rng.integers(0, len(hand.contact_link), size=(n, ac.n_contact))
+        energy = GraspEnergy(hand_arrays, obj_arrays, n, ac.n_contact, config.weights)
+        opt = Annealer(energy, ac, seed=config.seed + b0)
+        opt.reset(pose0, contacts0)
+        t_init += time.perf_counter() - t
+        t = time.perf_counter()
+        desc = f"synth {b0 // batch + 1}/{-(-n_total // batch)}" if n_total > batch else "synth"
+        acc_sum = 0.0
+        acc_count = 0
+        with _progress(ac.steps, desc, progress) as bar:
+            for s in range(ac.steps):
+                opt.step()
+                if (s + 1) % config.progress_interval == 0 or s + 1 == ac.steps:
+                    acc = opt.accepted.numpy()
+                    acc_sum += float(acc.mean())
+                    acc_count += 1
+                    e = opt.current_energy.numpy()
+                    bar.set_postfix_str(f"E={np.nanmean(e):.3f} accept={acc.mean():.0%}", refresh=False)
+                    bar.update((s + 1) - bar.n)
+        wp.synchronize_device(device)
+        t_opt += time.perf_counter() - t
+        t = time.perf_counter()
+        opt.final_evaluation()
+        terms = energy.terms_numpy()
+        pen = energy.penetration_depth()
+        cdist = np.abs(energy.contact_dist.numpy()).max(axis=1)
+        passed = passes_filter(terms, cdist, pen, config.filter)
+        pose = opt.pose.numpy()
+        results.append(poses_to_grasps(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
+        t_eval += time.perf_counter() - t
+    timings.update(init=t_init, optimize=t_opt, evaluate=t_eval)
+    grasps = _concat(results)
+    return SynthesisResult(grasps=grasps, timings=timings, device=str(device))
+
+
+def _concat(sets: list[GraspSet]) -> GraspSet:
+    if len(sets) == 1:
+        return sets[0]
+    first = sets[0]
+    cat = lambda name: np.concatenate([getattr(s, name) for s in sets])  # noqa: E731
+    return GraspSet(
+        hand=first.hand, joint_names=first.joint_names,
+        root_position=cat("root_position"), root_orientation=cat("root_orientation"),
+        joint_positions=cat("joint_positions"), energy=cat("energy"),
+        terms={k: np.concatenate([s.terms[k] for s in sets]) for k in first.terms},
+        passed_filter=cat("passed_filter"), contact_distance_max=cat("contact_distance_max"),
+        max_penetration=cat("max_penetration"),
+    )

@@ -1,0 +1,86 @@
+"""One step of the annealing optimizer, as kernels that read the step counter from device memory.
+
+The schedule (step size and temperature) is evaluated on the device from ``step[0]``, so a whole optimizer step
+can be captured once in a CUDA graph and replayed.
+"""
+
+import warp as wp
+
+
+@wp.kernel
+def rmsprop_proposal(
+    pose: wp.array2d[float],  # (n_grasp, D) current pose
+    grad: wp.array2d[float],  # (n_grasp, D) dE/dpose at the current pose
+    ema: wp.array2d[float],  # (n_grasp, D) running mean of squared gradients, updated in place
+    step: wp.array[int],  # (1,) step counter
+    step_size: float,  # initial step size (per normalized unit)
+    step_decay: float,
+    step_interval: int,  # steps between decays
+    mu: float,  # weight of the newest squared gradient
+    proposal: wp.array2d[float],  # out (n_grasp, D)
+):
+    g, d = wp.tid()
+    lr = step_size * wp.pow(step_decay, float(step[0] // step_interval))
+    gr = grad[g, d]
+    e = mu * gr * gr + (1.0 - mu) * ema[g, d]
+    ema[g, d] = e
+    proposal[g, d] = pose[g, d] - lr * gr / (wp.sqrt(e) + 1.0e-6)
+
+
+@wp.kernel
+def resample_contacts(
+    current: wp.array2d[int],  # (n_grasp, n_contact) current contact indices
+    step: wp.array[int],
+    seed: int,
+    probability: float,  # chance that each index is redrawn
+    num_candidates: int,
+    proposal: wp.array2d[int],  # out (n_grasp, n_contact)
+):
+    g, i = wp.tid()
+    state = wp.rand_init(seed + step[0] * 1000003, g * current.shape[1] + i)
+    k = current[g, i]
+    if wp.randf(state) < probability:
+        k = int(wp.randi(state, 0, num_candidates))
+    proposal[g, i] = k
+
+
+@wp.kernel
+def metropolis_accept(
+    energy: wp.array[float],  # (n_grasp,) current energy, updated
+    energy_prop: wp.array[float],  # (n_grasp,) proposal energy
+    pose: wp.array2d[float],  # (n_grasp, D) updated
+    pose_prop: wp.array2d[float],
+    grad: wp.array2d[float],  # (n_grasp, D) updated
+    grad_prop: wp.array2d[float],
+    contacts: wp.array2d[int],  # (n_grasp, n_contact) updated
+    contacts_prop: wp.array2d[int],
+    step: wp.array[int],
+    seed: int,
+    temperature: float,  # initial temperature
+    temperature_decay: float,
+    temperature_interval: int,
+    accepted: wp.array[int],  # out (n_grasp,) 1 where the proposal was taken
+):
+    g = wp.tid()
+    T = temperature * wp.pow(temperature_decay, float(step[0] // temperature_interval))
+    state = wp.rand_init(seed + 7 + step[0] * 1000003, g)
+    e_new = energy_prop[g]
+    # A NaN proposal compares false and is rejected.
+    take = e_new <= energy[g] or wp.randf(state) < wp.exp((energy[g] - e_new) / T)
+    if e_new != e_new:
+        take = False
+    if take:
+        energy[g] = e_new
+        for d in range(pose.shape[1]):
+            pose[g, d] = pose_prop[g, d]
+            grad[g, d] = grad_prop[g, d]
+        for i in range(contacts.shape[1]):
+            contacts[g, i] = contacts_prop[g, i]
+        accepted[g] = 1
+    else:
+        accepted[g] = 0
+
+
+@wp.kernel
+def advance(step: wp.array[int]):
+    step[0] = step[0] + 1

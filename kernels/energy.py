@@ -1,0 +1,156 @@
+"""The DexGraspNet energy terms, batched over grasps and differentiable with ``wp.Tape``.
+
+Per-grasp sums are accumulated with ``wp.atomic_add`` from one thread per (grasp, item), so no thread carries a
+running sum through a dynamic loop (which Warp's adjoint would not replay correctly). Every output array must be
+zeroed before a forward pass.
+
+Terms (one value per grasp, shape (n_grasp,)):
+    E_fc      ||sum_i n_i||^2 + ||sum_i x_i x n_i||^2 over the n sampled contacts (unit normal forces) [1]
+    E_dis     sum_i |d(x_i)|, contact distances to the object surface [m]
+    E_pen     sum over object surface points of their depth inside hand primitives, plus the depth of hand
+              spheres inside the object (catches a palm buried deeper than any surface point) [m]
+    E_spen    sum over sphere pairs of max(r_a + r_b - |c_a - c_b|, 0) [m]
+    E_joints  sum of joint-limit violations plus tendon-coupling violations [rad]
+"""
+
+import warp as wp
+
+from .geometry import sd_geom
+from .object_sdf import object_penetration, object_sdf
+
+
+@wp.kernel
+def contact_terms(
+    mesh: wp.uint64,
+    link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    contact_idx: wp.array2d[int],  # (n_grasp, n_contact) indices into the candidates
+    cand_link: wp.array[int],  # (K,)
+    cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
+    max_dist: float,  # [m] query radius for the object's closest point
+    contact_pos: wp.array2d[wp.vec3],  # out (n_grasp, n_contact) [m]
+    contact_dist: wp.array2d[float],  # out (n_grasp, n_contact) [m] signed
+    force_sum: wp.array[wp.vec3],  # out (n_grasp,) sum of unit normals
+    torque_sum: wp.array[wp.vec3],  # out (n_grasp,) [m] sum of x_i x n_i
+    e_dis: wp.array[float],  # out (n_grasp,)
+):
+    g, i = wp.tid()
+    k = contact_idx[g, i]
+    li = cand_link[k]
+    x = link_rot[g, li] @ cand_point[k] + link_pos[g, li]
+    d, n = object_sdf(mesh, x, max_dist)
+    contact_pos[g, i] = x
+    contact_dist[g, i] = d
+    wp.atomic_add(force_sum, g, n)
+    wp.atomic_add(torque_sum, g, wp.cross(x, n))
+    wp.atomic_add(e_dis, g, wp.abs(d))
+
+
+@wp.kernel
+def force_closure(
+    force_sum: wp.array[wp.vec3],  # (n_grasp,)
+    torque_sum: wp.array[wp.vec3],  # (n_grasp,) [m]
+    e_fc: wp.array[float],  # out (n_grasp,)
+):
+    g = wp.tid()
+    e_fc[g] = wp.length_sq(force_sum[g]) + wp.length_sq(torque_sum[g])
+
+
+@wp.kernel
+def reverse_penetration(
+    geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
+    geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    geom_type: wp.array[int],  # (G,)
+    geom_size: wp.array[wp.vec3],  # (G,) [m]
+    geom_bound: wp.array[float],  # (G,) [m] bounding-sphere radius, for an early out
+    object_points: wp.array[wp.vec3],  # (P,) [m] object surface samples
+    e_pen: wp.array[float],  # out (n_grasp,), accumulated
+):
+    g, p = wp.tid()
+    x = object_points[p]
+    for i in range(geom_type.shape[0]):
+        c = geom_pos[g, i]
+        if wp.length_sq(x - c) < geom_bound[i] * geom_bound[i]:
+            local = wp.transpose(geom_rot[g, i]) @ (x - c)
+            d = sd_geom(geom_type[i], local, geom_size[i])
+            if d < 0.0:
+                wp.atomic_add(e_pen, g, -d)
+
+
+@wp.kernel
+def sphere_penetration(
+    mesh: wp.uint64,
+    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m] world sphere centres
+    sphere_radius: wp.array[float],  # (S,) [m]
+    lower: wp.vec3,  # [m] object bounding box
+    upper: wp.vec3,
+    max_dist: float,  # [m] query radius for buried spheres
+    e_pen: wp.array[float],  # out (n_grasp,), accumulated
+):
+    g, s = wp.tid()
+    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist)
+    if pen > 0.0:
+        wp.atomic_add(e_pen, g, pen)
+
+
+@wp.kernel
+def self_penetration(
+    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    sphere_radius: wp.array[float],  # (S,) [m]
+    pairs: wp.array2d[int],  # (n_pair, 2)
+    e_spen: wp.array[float],  # out (n_grasp,), accumulated
+):
+    g, k = wp.tid()
+    a = pairs[k, 0]
+    b = pairs[k, 1]
+    overlap = sphere_radius[a] + sphere_radius[b] - wp.length(sphere_pos[g, a] - sphere_pos[g, b])
+    if overlap > 0.0:
+        wp.atomic_add(e_spen, g, overlap)
+
+
+@wp.kernel
+def joint_limits(
+    pose: wp.array2d[float],  # (n_grasp, 9 + J)
+    lower: wp.array[float],  # (J,) [rad]
+    upper: wp.array[float],  # (J,) [rad]
+    e_joints: wp.array[float],  # out (n_grasp,), accumulated
+):
+    g, j = wp.tid()
+    q = pose[g, 9 + j]
+    v = wp.max(q - upper[j], 0.0) + wp.max(lower[j] - q, 0.0)
+    if v > 0.0:
+        wp.atomic_add(e_joints, g, v)
+
+
+@wp.kernel
+def joint_couplings(
+    pose: wp.array2d[float],  # (n_grasp, 9 + J)
+    follower: wp.array[int],  # (C,)
+    leader: wp.array[int],  # (C,)
+    ratio: wp.array[float],  # (C,) q_follower ~ ratio * q_leader
+    tolerance: wp.array[float],  # (C,) [rad] allowed |q_f - ratio q_l|
+    e_joints: wp.array[float],  # out (n_grasp,), accumulated
+):
+    g, c = wp.tid()
+    err = wp.abs(pose[g, 9 + follower[c]] - ratio[c] * pose[g, 9 + leader[c]]) - tolerance[c]
+    if err > 0.0:
+        wp.atomic_add(e_joints, g, err)
+
+
+@wp.kernel
+def weighted_sum(
+    e_fc: wp.array[float],
+    e_dis: wp.array[float],
+    e_pen: wp.array[float],
+    e_spen: wp.array[float],
+    e_joints: wp.array[float],
+    w_fc: float,
+    w_dis: float,
+    w_pen: float,
+    w_spen: float,
+    w_joints: float,
+    energy: wp.array[float],  # out (n_grasp,)
+):
+    g = wp.tid()
+    energy[g] = (w_fc * e_fc[g] + w_dis * e_dis[g] + w_pen * e_pen[g] + w_spen * e_spen[g]
+                 + w_joints * e_joints[g])

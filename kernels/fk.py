@@ -1,0 +1,82 @@
+"""Batched forward kinematics.
+
+Each thread computes one link of one grasp by walking that link's root-to-link chain, so the work is parallel over
+``(n_grasp, n_link)`` and the loop has a compile-time bound (unrolled, hence differentiable with ``wp.Tape``).
+"""
+
+import warp as wp
+
+from .geometry import axis_angle_matrix, rot6d_to_matrix
+
+MAX_CHAIN = wp.constant(8)  # longest root-to-link chain supported (ShadowHand: 6)
+
+
+@wp.func
+def root_frame(pose: wp.array2d[float], g: int):
+    t = wp.vec3(pose[g, 0], pose[g, 1], pose[g, 2])
+    a = wp.vec3(pose[g, 3], pose[g, 4], pose[g, 5])
+    b = wp.vec3(pose[g, 6], pose[g, 7], pose[g, 8])
+    return rot6d_to_matrix(a, b), t
+
+
+@wp.kernel
+def forward_kinematics(
+    pose: wp.array2d[float],  # (n_grasp, 9 + J): translation [m], 6D rotation, joints [rad]
+    link_chain: wp.array2d[int],  # (L, MAX_CHAIN) link indices from the root's first child to the link, -1 padded
+    offset_rot: wp.array[wp.mat33],  # (L,) link frame in the parent frame
+    offset_pos: wp.array[wp.vec3],  # (L,) [m]
+    link_joint: wp.array[int],  # (L,) joint index or -1
+    joint_axis: wp.array[wp.vec3],  # (J,) unit axis in the link frame
+    joint_anchor: wp.array[wp.vec3],  # (J,) [m] joint position in the link frame
+    link_rot: wp.array2d[wp.mat33],  # out (n_grasp, L) world rotation
+    link_pos: wp.array2d[wp.vec3],  # out (n_grasp, L) [m] world position
+):
+    g, l = wp.tid()
+    R, p = root_frame(pose, g)
+    for k in range(MAX_CHAIN):
+        li = link_chain[l, k]
+        if li >= 0:
+            Ro = offset_rot[li]
+            po = offset_pos[li]
+            Rl = R @ Ro
+            pl = p + R @ po
+            j = link_joint[li]
+            if j >= 0:
+                Rj = axis_angle_matrix(joint_axis[j], pose[g, 9 + j])
+                a = joint_anchor[j]
+                pl = pl + Rl @ (a - Rj @ a)
+                Rl = Rl @ Rj
+            R = Rl
+            p = pl
+    link_rot[g, l] = R
+    link_pos[g, l] = p
+
+
+@wp.kernel
+def points_on_links(
+    link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    point_link: wp.array[int],  # (K,)
+    point_local: wp.array[wp.vec3],  # (K,) [m] in the link frame
+    points: wp.array2d[wp.vec3],  # out (n_grasp, K) [m] world
+):
+    g, k = wp.tid()
+    li = point_link[k]
+    points[g, k] = link_rot[g, li] @ point_local[k] + link_pos[g, li]
+
+
+@wp.kernel
+def geom_frames(
+    link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    geom_link: wp.array[int],  # (G,)
+    geom_rot: wp.array[wp.mat33],  # (G,) geom frame in its link frame
+    geom_pos: wp.array[wp.vec3],  # (G,) [m]
+    world_rot: wp.array2d[wp.mat33],  # out (n_grasp, G)
+    world_pos: wp.array2d[wp.vec3],  # out (n_grasp, G) [m]
+):
+    g, i = wp.tid()
+    li = geom_link[i]
+    R = link_rot[g, li]
+    world_rot[g, i] = R @ geom_rot[i]
+    world_pos[g, i] = link_pos[g, li] + R @ geom_pos[i]

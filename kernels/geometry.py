@@ -1,0 +1,52 @@
+"""Rotation helpers and primitive signed distances (negative inside), as ``wp.func``s."""
+
+import warp as wp
+
+GEOM_CAPSULE = wp.constant(0)
+GEOM_BOX = wp.constant(1)
+GEOM_SPHERE = wp.constant(2)
+
+
+@wp.func
+def rot6d_to_matrix(a: wp.vec3, b: wp.vec3) -> wp.mat33:
+    """Gram-Schmidt on the first two columns of a rotation matrix (Zhou et al. 2019)."""
+    c0 = wp.normalize(a)
+    b_perp = b - wp.dot(c0, b) * c0
+    c1 = wp.normalize(b_perp)
+    c2 = wp.cross(c0, c1)
+    return wp.matrix_from_cols(c0, c1, c2)
+
+
+@wp.func
+def axis_angle_matrix(axis: wp.vec3, angle: float) -> wp.mat33:
+    """Rodrigues' formula for a unit axis."""
+    s = wp.sin(angle)
+    c = wp.cos(angle)
+    k = wp.skew(axis)
+    return wp.identity(n=3, dtype=float) + s * k + (1.0 - c) * (k @ k)
+
+
+@wp.func
+def sd_capsule(p: wp.vec3, radius: float, half_length: float) -> float:
+    """Signed distance of a point in the capsule's frame (axis along z)."""
+    z = wp.clamp(p[2], -half_length, half_length)
+    return wp.length(p - wp.vec3(0.0, 0.0, z)) - radius
+
+
+@wp.func
+def sd_box(p: wp.vec3, half: wp.vec3) -> float:
+    """Signed distance of a point in the box's frame."""
+    q = wp.vec3(wp.abs(p[0]) - half[0], wp.abs(p[1]) - half[1], wp.abs(p[2]) - half[2])
+    outside = wp.length(wp.vec3(wp.max(q[0], 0.0), wp.max(q[1], 0.0), wp.max(q[2], 0.0)))
+    inside = wp.min(wp.max(q[0], wp.max(q[1], q[2])), 0.0)
+    return outside + inside
+
+
+@wp.func
+def sd_geom(kind: int, p: wp.vec3, size: wp.vec3) -> float:
+    """Signed distance to a collision primitive of type ``kind`` (see GeomType) for a point in its frame."""
+    if kind == GEOM_CAPSULE:
+        return sd_capsule(p, size[0], size[1])
+    if kind == GEOM_BOX:
+        return sd_box(p, size)
+    return wp.length(p) - size[0]

@@ -1,0 +1,41 @@
+"""Penetration depth queries for filtering and validation (not differentiated)."""
+
+import warp as wp
+
+from .geometry import sd_geom
+from .object_sdf import object_penetration
+
+
+@wp.kernel
+def hand_penetration_depth(
+    geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the collision primitives
+    geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    geom_type: wp.array[int],  # (G,)
+    geom_size: wp.array[wp.vec3],  # (G,) [m]
+    object_points: wp.array[wp.vec3],  # (P,) [m] object surface samples
+    depth: wp.array[float],  # out (n_grasp,) [m] max depth of any object point inside the hand; init to 0
+):
+    """Depth of the deepest object surface point inside the union of the hand's primitives."""
+    g, p = wp.tid()
+    x = object_points[p]
+    for i in range(geom_type.shape[0]):
+        local = wp.transpose(geom_rot[g, i]) @ (x - geom_pos[g, i])
+        d = sd_geom(geom_type[i], local, geom_size[i])
+        if d < 0.0:
+            wp.atomic_max(depth, g, -d)
+
+
+@wp.kernel
+def sphere_depth(
+    mesh: wp.uint64,
+    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    sphere_radius: wp.array[float],  # (S,) [m]
+    lower: wp.vec3,  # [m] object bounding box
+    upper: wp.vec3,
+    max_dist: float,
+    depth: wp.array[float],  # out (n_grasp,) [m], max over spheres of (radius - object distance); init to 0
+):
+    g, s = wp.tid()
+    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist)
+    if pen > 0.0:
+        wp.atomic_max(depth, g, pen)
