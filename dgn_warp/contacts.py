@@ -1,0 +1,262 @@
+"""Contacts of a posed hand with an object mesh, and the Q1 of each grasp from them.
+
+A contact is found per link, not per candidate point: every link's collision surface (capsules and boxes of
+``hand.geom_*``) is covered by a fixed sample, posed by the forward kinematics; the point deepest into the object
+(largest signed distance, positive inside) among those samples, a few points found from the object's vertices and
+a short refinement (see :func:`grasp_contacts`) is the link's contact if it lies no more than ``threshold``
+outside the surface. The contact point is the closest point on the object's surface, the normal the negated face
+normal there, so it points into the object: the direction of the force the link can push with. At most one contact
+per link.
+All positions in the object frame (= world frame of the GraspSet), metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.hands.model import GeomType
+from dgn_warp.metrics import q1_epsilon
+
+__all__ = ["link_surface_samples", "grasp_root_pose", "grasp_contacts", "grasp_q1"]
+
+_REFINE_WITHIN = 0.01  # [m] candidates this far outside the object are refined: about the palm samples' spacing
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    """n near-uniform unit vectors (n, 3); a lattice rather than random so samples are even and deterministic."""
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    r = np.sqrt(np.maximum(0.0, 1 - z * z))
+    phi = np.pi * (3 - np.sqrt(5)) * i
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def _capsule_samples(radius: float, half_length: float, n: int) -> np.ndarray:
+    """n points (n, 3) [m] on a capsule along local z, split between cylinder and caps by area."""
+    a_cyl = 2 * np.pi * radius * 2 * half_length
+    a_cap = 4 * np.pi * radius ** 2
+    n_cyl = int(round(n * a_cyl / (a_cyl + a_cap)))
+    n_cap = max(n - n_cyl, 2)
+    s = _fibonacci_sphere(n_cap) * radius
+    s[:, 2] += np.where(s[:, 2] >= 0, half_length, -half_length)  # split the sphere into the two end caps
+    if n_cyl <= 0:
+        return s
+    # golden-angle spiral on the cylinder wall: even in both height and angle
+    i = np.arange(n_cyl) + 0.5
+    z = (2 * i / n_cyl - 1) * half_length
+    phi = np.pi * (3 - np.sqrt(5)) * i
+    c = np.stack([radius * np.cos(phi), radius * np.sin(phi), z], axis=1)
+    return np.concatenate([c, s])
+
+
+def _box_samples(half: np.ndarray, n: int) -> np.ndarray:
+    """About n points [m] on the surface of a box with half extents ``half`` (3,), grids per face by face area."""
+    half = np.asarray(half, dtype=np.float64)
+    faces = []  # (axis of the face normal, sign)
+    areas = []
+    for ax in range(3):
+        u, v = [a for a in range(3) if a != ax]
+        for sign in (-1.0, 1.0):
+            faces.append((ax, sign, u, v))
+            areas.append(4 * half[u] * half[v])
+    areas = np.asarray(areas)
+    out = []
+    for (ax, sign, u, v), area in zip(faces, areas):
+        m = max(1, int(round(n * area / max(areas.sum(), 1e-30))))
+        # a grid with square-ish cells, centred cells so the sample never sits on an edge twice
+        ratio = half[u] / max(half[v], 1e-12)
+        nu = max(1, int(round(np.sqrt(m * ratio))))
+        nv = max(1, int(round(m / nu)))
+        gu = (np.arange(nu) + 0.5) / nu * 2 - 1
+        gv = (np.arange(nv) + 0.5) / nv * 2 - 1
+        uu, vv = np.meshgrid(gu, gv, indexing="ij")
+        p = np.zeros((uu.size, 3))
+        p[:, ax] = sign * half[ax]
+        p[:, u] = uu.ravel() * half[u]
+        p[:, v] = vv.ravel() * half[v]
+        out.append(p)
+    return np.concatenate(out)
+
+
+def link_surface_samples(hand, samples_per_link: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 3) [m] on the collision surfaces, in their links' frames, and their link ids (M,) int32.
+
+    A link's ``samples_per_link`` are shared among its geoms by surface area. Spheres are sampled like capsules of
+    zero length. Deterministic: the same hand always gives the same sample.
+    """
+    geom_link = np.asarray(hand.geom_link)
+    pts, links = [], []
+    for link in np.unique(geom_link):
+        gids = np.flatnonzero(geom_link == link)
+        areas = []
+        for g in gids:
+            t, s = int(hand.geom_type[g]), hand.geom_size[g]
+            if t == GeomType.BOX:
+                areas.append(8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2]))
+            else:
+                half = s[1] if t == GeomType.CAPSULE else 0.0
+                areas.append(4 * np.pi * s[0] ** 2 + 4 * np.pi * s[0] * half)
+        areas = np.asarray(areas)
+        for g, area in zip(gids, areas):
+            n = max(8, int(round(samples_per_link * area / areas.sum())))
+            t, s = int(hand.geom_type[g]), hand.geom_size[g]
+            if t == GeomType.BOX:
+                local = _box_samples(s, n)
+            else:
+                local = _capsule_samples(s[0], s[1] if t == GeomType.CAPSULE else 0.0, n)
+            R = quat_to_matrix(hand.geom_quat[g])
+            pts.append(local @ R.T + hand.geom_pos[g])
+            links.append(np.full(len(local), link, dtype=np.int32))
+    return np.concatenate(pts), np.concatenate(links)
+
+
+def grasp_root_pose(grasps, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Root rotation (3, 3) and position (3,) [m] of grasp i (GraspSet quaternions are real-first)."""
+    q = np.asarray(grasps.root_orientation[i], dtype=np.float64)
+    q = q / np.linalg.norm(q)
+    return quat_to_matrix(np.roll(q, -1)), np.asarray(grasps.root_position[i], dtype=np.float64)
+
+
+def _link_sdf(hand, links: np.ndarray, points: np.ndarray, R: np.ndarray, p: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (M,) [m] (negative inside) of world points (M, 3) to their links' (links (M,)) collision
+    primitives, and the nearest point (M, 3) on the primitive surface; over several geoms of a link, the nearest.
+
+    ``R`` (L, 3, 3), ``p`` (L, 3) are the posed link frames.
+    """
+    local = np.einsum("mji,mj->mi", R[links], points - p[links])  # R^T (x - p): into the link frame
+    sdf = np.full(len(points), np.inf)
+    out = local.copy()
+    for g in np.flatnonzero(np.isin(hand.geom_link, links)):
+        rows = np.flatnonzero(links == hand.geom_link[g])
+        Rg = quat_to_matrix(hand.geom_quat[g])
+        q = (local[rows] - hand.geom_pos[g]) @ Rg  # into the geom frame
+        t, size = int(hand.geom_type[g]), hand.geom_size[g]
+        if t == GeomType.BOX:
+            half = np.asarray(size, dtype=np.float64)
+            s = np.clip(q, -half, half)
+            excess = np.abs(q) - half
+            d = np.linalg.norm(np.maximum(excess, 0), axis=1) + np.minimum(excess.max(axis=1), 0)
+            inside = d < 0
+            if inside.any():  # a point inside goes to the nearest face
+                k = np.flatnonzero(inside)
+                ax = np.argmax(excess[k], axis=1)
+                s[k, ax] = np.copysign(half[ax], q[k, ax])
+        else:
+            h = size[1] if t == GeomType.CAPSULE else 0.0
+            axis_pt = np.zeros_like(q)
+            axis_pt[:, 2] = np.clip(q[:, 2], -h, h)
+            v = q - axis_pt
+            nv = np.linalg.norm(v, axis=1)
+            d = nv - size[0]
+            v = np.where(nv[:, None] > 1e-12, v / np.maximum(nv, 1e-12)[:, None], np.array([1.0, 0.0, 0.0]))
+            s = axis_pt + size[0] * v
+        better = d < sdf[rows]
+        sdf[rows[better]] = d[better]
+        out[rows[better]] = s[better] @ Rg.T + hand.geom_pos[g]
+    return sdf, np.einsum("mij,mj->mi", R[links], out) + p[links]
+
+
+def _link_bounds(hand, local: np.ndarray, link_of: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding sphere of every link's surface sample: centres (L, 3) [m] in link frames, radii (L,) [m] (0 for
+    links without collision geoms)."""
+    centre = np.zeros((hand.num_links, 3))
+    radius = np.zeros(hand.num_links)
+    for link in np.unique(link_of):
+        pts = local[link_of == link]
+        centre[link] = (pts.min(axis=0) + pts.max(axis=0)) / 2
+        radius[link] = np.linalg.norm(pts - centre[link], axis=1).max()
+    return centre, radius
+
+
+def grasp_contacts(hand, grasps, object_mesh, *, threshold: float = 0.001, samples_per_link: int = 200
+                   ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per grasp: contact points (K, 3) [m], inward unit normals (K, 3) and link ids (K,) int32.
+
+    ``object_mesh`` is a trimesh.Trimesh in the object frame (watertight, for trimesh's inside test);
+    ``threshold`` [m] is how far outside the surface a link may be and still be in contact.
+
+    Each link's candidate point is the best of (largest signed distance to the object, positive inside):
+    its surface samples; the point of its primitives nearest to the object's vertices (the samples are about a
+    centimetre apart on the palm boxes, so a curved object touching a flat face falls between them, while the
+    object's vertices cover the object densely; conversely the samples cover big flat object faces); and, for a
+    candidate just outside, two rounds of alternating projection between the object surface and the primitives.
+    """
+    from trimesh.proximity import ProximityQuery
+
+    local, link_of = link_surface_samples(hand, samples_per_link)
+    b_centre, b_radius = _link_bounds(hand, local, link_of)
+    pq = ProximityQuery(object_mesh)
+    verts = np.asarray(object_mesh.vertices, dtype=np.float64)
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    face_normals = np.asarray(object_mesh.face_normals)
+    out = []
+    for i in range(len(grasps)):
+        R0, p0 = grasp_root_pose(grasps, i)
+        R, p = link_transforms(hand, np.asarray(grasps.joint_positions[i], dtype=np.float64), R0, p0)
+        # Links whose bounding sphere comes within threshold of the object's box: only these can touch it.
+        c = np.einsum("lij,lj->li", R, b_centre) + p
+        reach = b_radius + threshold
+        cand = np.flatnonzero((b_radius > 0) & np.all((c + reach[:, None] >= lo) & (c - reach[:, None] <= hi), 1))
+        best_x = np.zeros((hand.num_links, 3))
+        best_d = np.full(hand.num_links, -np.inf)
+        if len(cand):
+            # 1. surface samples of the candidate links
+            m = np.flatnonzero(np.isin(link_of, cand))
+            world = np.einsum("mij,mj->mi", R[link_of[m]], local[m]) + p[link_of[m]]
+            # samples far outside the object's box can neither touch it nor seed the refinement (step 3);
+            # dropping them saves most of the costly inside test
+            pad = threshold + _REFINE_WITHIN
+            inbox = np.all((world >= lo - pad) & (world <= hi + pad), axis=1)
+            m, world = m[inbox], world[inbox]
+            if len(m):
+                d = pq.signed_distance(world)  # positive inside
+                np.maximum.at(best_d, link_of[m], d)
+                hit = d >= best_d[link_of[m]]
+                best_x[link_of[m][hit]] = world[hit]
+            # 2. per link, the object vertex nearest to (or deepest inside) its primitives, mapped onto them
+            pair_v, pair_l = [], []
+            for link in cand:
+                close = np.flatnonzero(np.linalg.norm(verts - c[link], axis=1) <= reach[link])
+                pair_v.append(close)
+                pair_l.append(np.full(len(close), link))
+            pair_v, pair_l = np.concatenate(pair_v), np.concatenate(pair_l)
+            if len(pair_v):
+                sdf, on_link = _link_sdf(hand, pair_l, verts[pair_v], R, p)
+                order = np.lexsort((sdf, pair_l))
+                first = order[np.r_[True, pair_l[order][1:] != pair_l[order][:-1]]]
+                x2, l2 = on_link[first], pair_l[first]
+                d2 = pq.signed_distance(x2)
+                up = d2 > best_d[l2]
+                best_x[l2[up]], best_d[l2[up]] = x2[up], d2[up]
+            # 3. alternating projection for links just outside
+            ref = cand[(best_d[cand] < 0) & (best_d[cand] >= -(threshold + _REFINE_WITHIN))]
+            for _ in range(2 if len(ref) else 0):
+                on_obj = np.asarray(pq.on_surface(best_x[ref])[0])
+                _, x3 = _link_sdf(hand, ref, on_obj, R, p)
+                d3 = pq.signed_distance(x3)
+                up = d3 > best_d[ref]
+                best_x[ref[up]], best_d[ref[up]] = x3[up], d3[up]
+        keep = np.flatnonzero(best_d >= -threshold)
+        if len(keep):
+            closest, _, tri = pq.on_surface(best_x[keep])
+            out.append((np.asarray(closest, dtype=np.float64), -face_normals[np.asarray(tri)],
+                        keep.astype(np.int32)))
+        else:
+            out.append((np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int32)))
+    return out
+
+
+def grasp_q1(hand, grasps, object_mesh, *, mu: float = 1.0, threshold: float = 0.001,
+             torque_length: float | None = None, samples_per_link: int = 200) -> np.ndarray:
+    """Q1 (N,) float32 of every grasp from its :func:`grasp_contacts`.
+
+    Torques are normalized by ``torque_length`` [m], default the object's radius (largest vertex distance from the
+    object-frame origin), so that Q1 values of different grasps of one object are comparable.
+    """
+    if torque_length is None:
+        torque_length = float(np.max(np.linalg.norm(np.asarray(object_mesh.vertices), axis=1)))
+    contacts = grasp_contacts(hand, grasps, object_mesh, threshold=threshold, samples_per_link=samples_per_link)
+    return np.array([q1_epsilon(p, n, mu=mu, torque_length=torque_length) for p, n, _ in contacts],
+                    dtype=np.float32)

@@ -1,0 +1,180 @@
+"""Grasp quality metrics: the Ferrari-Canny epsilon (Q1), joint-angle entropy (diversity) and the evaluation table.
+
+Q1 works on contacts already extracted from a grasp (see :mod:`dgn_warp.contacts`); the table reads the per-grasp
+fields a :class:`~dgn_warp.grasps.GraspSet` carries after validation and evaluation.
+
+Wrench construction used by :func:`q1_epsilon` (all in the object frame, whose origin is the object centre):
+
+- each contact i has a point p_i [m] and an inward unit normal n_i (the direction of the force the hand applies);
+- its Coulomb cone of half-angle atan(mu) is linearized by ``num_edges`` unit forces
+  f_ik = normalize(n_i + mu (cos θ_k t1_i + sin θ_k t2_i)), θ_k = 2πk / num_edges, with the tangent basis
+  t1 = normalize(n × a), t2 = n × t1, where a is the coordinate axis least aligned with n (first such axis on ties);
+- the wrench of an edge is w_ik = (f_ik, (p_i × f_ik) / L): torques divided by a length L [m] so that force and
+  torque parts are both dimensionless and comparable. Default L = max_i ‖p_i‖, the radius of the contact set about
+  the object centre (a stand-in for the object radius, which this function does not see);
+- Q1 is the radius of the largest origin-centred 6D ball inside the convex hull of all w_ik (0 if the origin is not
+  strictly inside). Unit edge forces mean Q1 is the worst-case resisted wrench per unit of total contact force.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "QualityTable", "quality_row", "quality_table",
+           "format_table", "TABLE_COLUMNS"]
+
+# The evaluation table: row label ("all", "validated") -> column key (see TABLE_COLUMNS) -> value, NaN = not computed.
+QualityTable = dict[str, dict[str, float]]
+
+
+def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents (K, 3) orthogonal to unit normals n (K, 3); deterministic so Q1 is reproducible."""
+    axis = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+    t1 = np.cross(n, axis)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return t1, t2
+
+
+def friction_cone_wrenches(points: np.ndarray, normals: np.ndarray, *, mu: float = 1.0, num_edges: int = 8,
+                           torque_length: float | None = None) -> np.ndarray:
+    """The (K * num_edges, 6) edge wrenches of K contacts; see the module docstring for the construction."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    length = float(np.max(np.linalg.norm(p, axis=1))) if torque_length is None else float(torque_length)
+    if not length > 0:
+        length = 1.0  # all contacts at the origin: torques are zero anyway
+    t1, t2 = _tangent_basis(n)
+    theta = 2 * np.pi * np.arange(num_edges) / num_edges
+    f = n[:, None] + mu * (np.cos(theta)[None, :, None] * t1[:, None] + np.sin(theta)[None, :, None] * t2[:, None])
+    f /= np.linalg.norm(f, axis=2, keepdims=True)
+    tau = np.cross(p[:, None], f) / length
+    return np.concatenate([f, tau], axis=2).reshape(-1, 6)
+
+
+def q1_epsilon(points: np.ndarray, normals: np.ndarray, *, mu: float = 1.0, num_edges: int = 8,
+               torque_length: float | None = None) -> float:
+    """Ferrari-Canny epsilon of contacts at ``points`` (K, 3) [m] with inward unit ``normals`` (K, 3).
+
+    ``mu`` is the friction coefficient, ``torque_length`` [m] the torque normalization L (default max ‖p‖).
+    Returns 0 for fewer than 2 contacts, a wrench set that does not span 6D, or an origin outside the hull.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) < 2:
+        return 0.0
+    w = friction_cone_wrenches(p, normals, mu=mu, num_edges=num_edges, torque_length=torque_length)
+    # An origin strictly inside the hull needs a full-dimensional hull; a flat wrench set (e.g. frictionless
+    # contacts, or all normals through one line) cannot resist every wrench, so its epsilon is 0 by definition.
+    # Checking the rank first also keeps Qhull away from the degenerate input it rejects.
+    centred = w - w.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    if sv[-1] <= 1e-9 * max(sv[0], 1e-30):
+        return 0.0
+    try:
+        hull = ConvexHull(w)
+    except QhullError:
+        return 0.0
+    # Qhull facets: normal . x + offset <= 0 inside, unit normals; so -offset is the origin's distance to the facet
+    # plane, positive for every facet exactly when the origin is inside.
+    dist = -hull.equations[:, -1]
+    return float(max(dist.min(), 0.0))
+
+
+def joint_entropy(joint_positions: np.ndarray, lower: np.ndarray, upper: np.ndarray, bins: int = 100) -> np.ndarray:
+    """Shannon entropy [bits] (J,) of each joint's histogram over its range [lower, upper] in ``bins`` bins.
+
+    ``joint_positions`` is (N, J) [rad]. Values outside the limits are clipped into the end bins (a grasp slightly
+    past a limit still counts). The mean over joints is the diversity metric: log2(bins) for uniformly spread
+    angles (6.644 bits for 100 bins), 0 for a constant joint; DexGraspNet's dataset reports 5.962 bits.
+    """
+    q = np.asarray(joint_positions, dtype=np.float64)
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    out = np.zeros(q.shape[1] if q.ndim == 2 else len(lo))
+    if q.ndim != 2 or len(q) == 0:
+        return out
+    for j in range(q.shape[1]):
+        span = max(hi[j] - lo[j], 1e-12)
+        idx = np.clip(((q[:, j] - lo[j]) / span * bins).astype(np.int64), 0, bins - 1)
+        counts = np.bincount(idx, minlength=bins)
+        prob = counts[counts > 0] / len(idx)
+        out[j] = float(-(prob * np.log2(prob)).sum()) + 0.0  # + 0.0 turns -0.0 into 0.0
+    return out
+
+
+# (key, header, format) of the evaluation table; values are floats, NaN printed as "-".
+TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("n", "N", "{:.0f}"),
+    ("filter_pass_pct", "filter %", "{:.1f}"),
+    ("sim_success_pct", "sim %", "{:.1f}"),
+    ("sim_success_strict_pct", "strict %", "{:.1f}"),
+    ("pen_mean_mm", "pen mean mm", "{:.2f}"),
+    ("pen_max_mm", "pen max mm", "{:.2f}"),
+    ("q1_mean", "Q1 mean", "{:.4f}"),
+    ("q1_top10_mean", "Q1 top10%", "{:.4f}"),
+    ("entropy_mean", "H bits", "{:.3f}"),
+)
+
+
+def _finite(a) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64).ravel()
+    return a[np.isfinite(a)]
+
+
+def quality_row(grasps, hand, *, validated: np.ndarray | None = None) -> dict[str, float]:
+    """One table row for a GraspSet. NaN marks a quantity that was not computed for any of its grasps.
+
+    ``validated`` (N,) bool says which grasps went through simulation (default: finite ``object_displacement``).
+    Success percentages count unvalidated grasps as failures, so on a full set they are the end-to-end yield and on
+    the validated subset the simulation success rate; NaN when no grasp was validated.
+    """
+    n = len(grasps)
+    val = np.isfinite(np.asarray(grasps.object_displacement, dtype=np.float64)) if validated is None else validated
+    row: dict[str, float] = {"n": float(n)}
+    row["filter_pass_pct"] = 100.0 * float(np.mean(grasps.passed_filter)) if n else math.nan
+    for key, field in (("sim_success_pct", "sim_success"), ("sim_success_strict_pct", "sim_success_strict")):
+        ok = np.asarray(getattr(grasps, field), dtype=bool) & val
+        row[key] = 100.0 * float(ok.sum()) / n if n and val.any() else math.nan
+    pen = _finite(grasps.max_penetration) * 1000.0  # m -> mm
+    row["pen_mean_mm"] = float(pen.mean()) if len(pen) else math.nan
+    row["pen_max_mm"] = float(pen.max()) if len(pen) else math.nan
+    q1 = _finite(grasps.q1)
+    row["q1_mean"] = float(q1.mean()) if len(q1) else math.nan
+    top = np.sort(q1)[::-1][:max(1, math.ceil(0.1 * len(q1)))] if len(q1) else q1
+    row["q1_top10_mean"] = float(top.mean()) if len(top) else math.nan
+    row["entropy_mean"] = (float(joint_entropy(grasps.joint_positions, hand.joint_lower, hand.joint_upper).mean())
+                           if n else math.nan)
+    return row
+
+
+def quality_table(grasps, hand) -> QualityTable:
+    """The evaluation table of a GraspSet: rows ``"all"`` and ``"validated"`` (finite ``object_displacement``)."""
+    val = np.isfinite(np.asarray(grasps.object_displacement, dtype=np.float64))
+    return {
+        "all": quality_row(grasps, hand, validated=val),
+        "validated": quality_row(grasps.subset(val), hand, validated=np.ones(int(val.sum()), dtype=bool)),
+    }
+
+
+def format_table(rows: Mapping[str, Mapping[str, float]] | Sequence[tuple[str, Mapping[str, float]]]) -> str:
+    """A plain-text table, one line per row (label first), columns as in TABLE_COLUMNS; NaN or missing -> "-"."""
+    items = list(rows.items()) if isinstance(rows, Mapping) else list(rows)
+    header = [""] + [h for _, h, _ in TABLE_COLUMNS]
+    body = []
+    for label, row in items:
+        cells = [str(label)]
+        for key, _, fmt in TABLE_COLUMNS:
+            v = row.get(key, math.nan)
+            cells.append("-" if v is None or not np.isfinite(v) else fmt.format(v))
+        body.append(cells)
+    widths = [max(len(r[i]) for r in [header] + body) for i in range(len(header))]
+
+    def line(cells):
+        return "  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(cells)).rstrip()
+
+    return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in body])
