@@ -1,0 +1,166 @@
+"""The ``dgn-warp`` command line.
+
+    dgn-warp synth [--object mug|PATH] [--hand shadow|SPEC.json] [--num N] [--steps K] [--out FILE.usda] ...
+    dgn-warp info
+
+User mistakes (missing or broken files, unknown hands or devices, bad numbers) print one line naming the thing at
+fault and exit with code 2, leaving no output file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from dgn_warp.errors import InputError
+
+DEFAULT_OBJECT = "mug"
+DEFAULT_NUM = 48
+DEFAULT_STEPS = 1500
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be positive")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"'{text}' must be a positive finite number")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="dgn-warp", description="Dexterous grasp synthesis with NVIDIA Warp.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("synth", help="synthesize grasps of a hand on an object and write a USD stage",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    s.add_argument("--object", default=DEFAULT_OBJECT,
+                   help="a built-in object name (see `dgn-warp info`) or a mesh file (OBJ, STL, PLY, OFF, GLB)")
+    s.add_argument("--scale", type=_positive_float, default=0.1,
+                   help="object radius [m] after normalizing to the unit sphere")
+    s.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json")
+    s.add_argument("--num", type=_positive_int, default=DEFAULT_NUM, help="grasps to synthesize")
+    s.add_argument("--steps", type=_positive_int, default=DEFAULT_STEPS, help="optimizer steps (the paper: 6000)")
+    s.add_argument("--batch-size", type=_positive_int, default=None,
+                   help="grasps optimized together (default: all of them)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    s.add_argument("--out", default=None, help="output stage (.usda, .usdc or .usd); default grasps_<object>.usda")
+    s.add_argument("--keep", choices=("all", "passed"), default="all",
+                   help="write all grasps (flagged) or only those that pass the filter")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    sub.add_parser("info", help="list built-in hands, objects and devices")
+    return ap
+
+
+def _default_out(object_arg: str) -> str:
+    base = os.path.splitext(os.path.basename(object_arg))[0] or "object"
+    return f"grasps_{base}.usda"
+
+
+def _check_out(path: str) -> str:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".usda", ".usdc", ".usd"):
+        raise InputError(path, "output must end in .usda, .usdc or .usd")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(path, f"output folder {folder} does not exist")
+    return path
+
+
+def _fmt_table(rows: list[tuple[str, str]]) -> str:
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def cmd_synth(a) -> int:
+    import numpy as np
+
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.devices import resolve_device
+    from dgn_warp.hands import load_hand
+    from dgn_warp.objects import load_object
+    from dgn_warp.stages import write_grasp_stage
+    from dgn_warp.synthesis import synthesize
+
+    out = _check_out(a.out or _default_out(a.object))
+    t_start = time.perf_counter()
+    device = resolve_device(a.device)
+    hand = load_hand(a.hand)
+    obj = load_object(a.object, scale=a.scale)
+    t_load = time.perf_counter() - t_start
+    cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
+                          annealing=AnnealingConfig(steps=a.steps))
+    t = time.perf_counter()
+    from dgn_warp.warmup import compile_kernels
+
+    compile_kernels(device)
+    t_compile = time.perf_counter() - t
+    result = synthesize(hand, obj, cfg, device=device, progress=not a.quiet)
+    g = result.grasps
+    t = time.perf_counter()
+    path = write_grasp_stage(out, g, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
+                             object_scale=obj.scale, object_source=obj.source, keep=a.keep)
+    t_write = time.perf_counter() - t
+    passed = g.passed_filter
+    n_pass = int(passed.sum())
+    sel = passed if n_pass else np.ones(len(g), bool)
+    which = "passed" if n_pass else "all"
+    rows = [
+        ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
+        ("device", str(result.device)),
+        ("grasps synthesized", f"{len(g)} ({a.steps} steps)"),
+        ("passed filter", f"{n_pass} ({100.0 * n_pass / max(len(g), 1):.1f}%)"),
+        (f"mean E_fc ({which})", f"{float(np.mean(g.terms['E_fc'][sel])):.4f}"),
+        (f"mean contact distance ({which})", f"{1000 * float(np.mean(g.contact_distance_max[sel])):.2f} mm (max over contacts)"),
+        (f"max penetration ({which})", f"{1000 * float(np.max(g.max_penetration[sel])):.2f} mm"),
+        ("time: load / compile", f"{t_load:.1f} s / {t_compile:.1f} s"),
+        ("time: optimize / evaluate / write", f"{result.timings['optimize']:.1f} s / {result.timings['evaluate']:.1f} s / {t_write:.1f} s"),
+        ("stage", f"{path}" + (" (passed grasps only)" if a.keep == "passed" else "")),
+    ]
+    print(_fmt_table(rows))
+    return 0
+
+
+def cmd_info(a) -> int:
+    import warp as wp
+
+    from dgn_warp.hands import builtin_hands
+    from dgn_warp.objects import builtin_objects
+
+    wp.init()
+    print("hands:   " + ", ".join(builtin_hands()))
+    print("objects: " + ", ".join(builtin_objects()))
+    print("devices: " + ", ".join(str(d) for d in wp.get_devices()))
+    return 0
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return {"synth": cmd_synth, "info": cmd_info}[args.command](args)
+    except InputError as e:
+        print(f"dgn-warp: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dgn-warp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""Evaluate given grasps (e.g. read from a stage) with the synthesis kernels: energy terms and penetration depth."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.energy import EnergyWeights, GraspEnergy, ObjectArrays
+from dgn_warp.grasps import GraspSet
+from dgn_warp.hand_arrays import HandArrays
+from dgn_warp.hands import HandModel
+from dgn_warp.hands.kinematics import quat_to_matrix
+
+
+def grasps_to_poses(grasps: GraspSet) -> np.ndarray:
+    """(N, 9 + J) float32 pose vectors from a GraspSet's root position, quaternion (w first) and joints."""
+    q = np.asarray(grasps.root_orientation, dtype=np.float64)
+    R = quat_to_matrix(np.concatenate([q[:, 1:], q[:, :1]], axis=1)).reshape(-1, 3, 3)
+    return np.concatenate([grasps.root_position, R[:, :, 0], R[:, :, 1], grasps.joint_positions], axis=1).astype(
+        np.float32)
+
+
+def penetration_depth(hand: HandModel, grasps: GraspSet, object_vertices: np.ndarray, object_faces: np.ndarray,
+                      surface_points: np.ndarray, *, device=None) -> np.ndarray:
+    """(N,) [m] deepest penetration per grasp: object surface points inside the hand's collision primitives, and
+    hand spheres reaching into the object."""
+    n = len(grasps)
+    if n == 0:
+        return np.zeros(0, dtype=np.float32)
+    device = wp.get_device(device)
+    energy = GraspEnergy(HandArrays.upload(hand, device), ObjectArrays(object_vertices, object_faces, surface_points,
+                                                                         device), n, 1, EnergyWeights())
+    pose = wp.array(grasps_to_poses(grasps), dtype=float, device=device)
+    contacts = wp.zeros((n, 1), dtype=int, device=device)
+    energy.forward(pose, contacts)
+    return energy.penetration_depth()

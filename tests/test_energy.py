@@ -1,0 +1,163 @@
+"""Energy terms: tape gradients against central finite differences; the object SDF against trimesh."""
+
+import numpy as np
+import pytest
+import trimesh
+import warp as wp
+from warp.autograd import gradcheck
+
+from dgn_warp.energy import GraspEnergy, ObjectArrays
+from dgn_warp.hand_arrays import HandArrays
+from dgn_warp.initialization import initial_poses
+from dgn_warp.kernels.object_sdf import object_sdf_points
+
+
+@pytest.fixture(scope="module")
+def box_mesh():
+    return trimesh.creation.box((0.08, 0.06, 0.1))
+
+
+def _energy(shadow, mesh, device, n=2):
+    pts = trimesh.sample.sample_surface(mesh, 400, seed=0)[0]
+    obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
+    return GraspEnergy(HandArrays.upload(shadow, device), obj, n, 4)
+
+
+def _poses(shadow, mesh, n, pull_in):
+    """Initial poses moved toward the object so contacts, penetration and self-collision are all active."""
+    pose = initial_poses(shadow, mesh.vertices, mesh.faces, n, seed=3).astype(np.float64)
+    pose[:, :3] *= pull_in
+    rng = np.random.default_rng(0)
+    pose[:, 9:] += rng.normal(size=(n, shadow.num_joints)) * 0.4  # some limits and couplings violated
+    return pose.astype(np.float32)
+
+
+TERMS = {"E_fc": 1e-3, "E_dis": 1e-3, "E_pen": 3e-5, "E_spen": 1e-3, "E_joints": 1e-3, "energy": 3e-5}
+
+
+def _tape_gradient(E, pose, contacts, term, g):
+    tape = wp.Tape()
+    with tape:
+        E.forward(pose, contacts)
+    seed = np.zeros(E.n_grasp, np.float32)
+    seed[g] = 1.0
+    tape.backward(grads={getattr(E, term): wp.array(seed, dtype=float, device=pose.device)})
+    grad = pose.grad.numpy()[g].copy()
+    tape.zero()
+    return grad
+
+
+@pytest.mark.parametrize("term", list(TERMS))
+def test_energy_gradients_match_central_differences(shadow, box_mesh, device, term):
+    """d term / d pose from wp.Tape equals central differences of the forward pass, for every pose entry.
+
+    The penetration terms are piecewise smooth (object points entering and leaving primitives), so they use a
+    smaller step that stays inside one piece.
+    """
+    n = 2
+    E = _energy(shadow, box_mesh, device, n)
+    p0 = _poses(shadow, box_mesh, n, 0.45)
+    pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
+    contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
+    E.forward(pose, contacts)
+    value = getattr(E, term).numpy()
+    if term != "E_fc":
+        assert value[1] > 0, f"{term} is inactive at the test pose, so the check would be vacuous"
+    g = 1
+    ad = _tape_gradient(E, pose, contacts, term, g)
+    eps = TERMS[term]
+    fd = np.zeros_like(ad)
+    for d in range(p0.shape[1]):
+        vals = []
+        for sgn in (1.0, -1.0):
+            q = p0.copy()
+            q[g, d] += sgn * eps
+            E.forward(wp.array(q, dtype=float, device=device), contacts)
+            vals.append(float(getattr(E, term).numpy()[g]))
+        fd[d] = (vals[0] - vals[1]) / (2 * eps)
+    assert np.abs(fd).max() > 1e-2
+    np.testing.assert_allclose(ad, fd, atol=2e-2 * max(1.0, np.abs(fd).max()) * 0.1, rtol=2e-2)
+
+
+def test_fk_kernel_gradcheck(shadow, device):
+    """warp.autograd.gradcheck on the forward-kinematics kernel alone."""
+    from dgn_warp.kernels.fk import forward_kinematics
+
+    h = HandArrays.upload(shadow, device)
+    rng = np.random.default_rng(2)
+    n, L = 1, shadow.num_links
+    pose = np.concatenate([rng.normal(size=3) * 0.05, [1.0, 0.1, 0.0, 0.0, 1.0, 0.2],
+                           rng.uniform(shadow.joint_lower, shadow.joint_upper)])[None].astype(np.float32)
+    pose_wp = wp.array(pose, dtype=float, device=device, requires_grad=True)
+    link_rot = wp.zeros((n, L), dtype=wp.mat33, device=device, requires_grad=True)
+    link_pos = wp.zeros((n, L), dtype=wp.vec3, device=device, requires_grad=True)
+    assert gradcheck(forward_kinematics, dim=(n, L), device=device, eps=1e-3, atol=2e-3, rtol=2e-2,
+                     inputs=[pose_wp, h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis,
+                             h.joint_anchor], outputs=[link_rot, link_pos], show_summary=False, raise_exception=False)
+
+
+def test_object_sdf_matches_trimesh(device):
+    mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.04)  # non-convex: a thick ring
+    rng = np.random.default_rng(0)
+    near = trimesh.sample.sample_surface(mesh, 300, seed=1)[0] + rng.normal(size=(300, 3)) * 0.01
+    far = rng.uniform(-0.08, 0.08, size=(300, 3))
+    pts = np.concatenate([near, far])
+    obj = ObjectArrays(mesh.vertices, mesh.faces, pts[:1], device)
+    d = wp.zeros(len(pts), dtype=float, device=device)
+    nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
+    wp.launch(object_sdf_points, dim=len(pts), device=device,
+              inputs=[obj.mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3, device=device), 1.0],
+              outputs=[d, nrm])
+    ref = -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
+    assert (ref < 0).sum() > 50 and (ref > 0).sum() > 50, "need points on both sides"
+    np.testing.assert_allclose(d.numpy(), ref, atol=1e-5)
+    n = nrm.numpy()
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-4)
+
+
+def test_object_sdf_sign_on_open_mesh(device):
+    """A box with one face missing: winding numbers still put the centre inside and far points outside."""
+    mesh = trimesh.creation.box((0.1, 0.1, 0.1))
+    keep = np.ones(len(mesh.faces), bool)
+    keep[:2] = False  # drop one square side (two triangles)
+    open_mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[keep], process=False)
+    assert not open_mesh.is_watertight
+    pts = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, 0.01], [0.2, 0.0, 0.0], [0.0, 0.0, -0.3]], np.float32)
+    obj = ObjectArrays(open_mesh.vertices, open_mesh.faces, pts[:1], device)
+    d = wp.zeros(len(pts), dtype=float, device=device)
+    nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
+    wp.launch(object_sdf_points, dim=len(pts), device=device,
+              inputs=[obj.mesh.id, wp.array(pts, dtype=wp.vec3, device=device), 1.0], outputs=[d, nrm])
+    d = d.numpy()
+    assert d[0] < 0 and d[1] < 0 and d[2] > 0 and d[3] > 0
+
+
+def test_penetration_depth_of_a_pushed_hand(shadow, device):
+    """Open hand, palm down, pushed a known depth into a large box: the reported depth is that depth."""
+    from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+
+    mesh = trimesh.creation.box((0.4, 0.4, 0.4))
+    pts = trimesh.sample.sample_surface_even(mesh, 20000, seed=0)[0]
+    obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
+    E = GraspEnergy(HandArrays.upload(shadow, device), obj, 1, 4)
+    R = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # palm normal (-y) -> world -z
+    assert np.allclose(R @ shadow.palm_normal, [0, 0, -1])
+    joints = np.zeros(shadow.num_joints)
+    Rl, pl = link_transforms(shadow, joints, R, np.zeros(3))
+    lowest = np.inf  # lowest world z of any collision primitive, analytically
+    for g in range(len(shadow.geom_names)):
+        li = shadow.geom_link[g]
+        Rg = Rl[li] @ quat_to_matrix(shadow.geom_quat[g])
+        c = Rl[li] @ shadow.geom_pos[g] + pl[li]
+        s = shadow.geom_size[g]
+        if shadow.geom_type[g] == 0:
+            z = min(c[2] + Rg[2, 2] * s[1], c[2] - Rg[2, 2] * s[1]) - s[0]
+        else:
+            z = c[2] - np.abs(Rg[2]) @ s
+        lowest = min(lowest, z)
+    depth = 0.003
+    root_z = 0.2 - depth - lowest
+    pose = np.concatenate([[0.0, 0.0, root_z], R[:, 0], R[:, 1], joints]).astype(np.float32)[None]
+    E.forward(wp.array(pose, dtype=float, device=device), wp.zeros((1, 4), dtype=int, device=device))
+    got = E.penetration_depth()[0]
+    assert abs(got - depth) < 5e-4, got
