@@ -1,0 +1,57 @@
+"""dgn-warp: dexterous grasp synthesis at dataset scale, in NVIDIA Warp.
+
+The public API (each name has this one import path)::
+
+    import dgn_warp as dgn
+    hand = dgn.load_hand("shadow")
+    obj = dgn.load_object("mug", scale=0.1)            # or a mesh file path
+    result = dgn.synthesize(hand, obj, dgn.SynthesisConfig(num_grasps=64), device="cpu")
+    dgn.write_grasp_stage("grasps.usda", result.grasps, hand=hand, object_vertices=obj.vertices,
+                          object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
+    grasps, object_info = dgn.read_grasp_stage("grasps.usda")
+
+Kernels and ``wp.func``s for use from other Warp code live in :mod:`dgn_warp.kernels`; the batched energy with
+preallocated buffers is :class:`dgn_warp.GraspEnergy`.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "InputError": "dgn_warp.errors",
+    "HandModel": "dgn_warp.hands",
+    "load_hand": "dgn_warp.hands",
+    "builtin_hands": "dgn_warp.hands",
+    "ObjectAsset": "dgn_warp.objects",
+    "load_object": "dgn_warp.objects",
+    "builtin_objects": "dgn_warp.objects",
+    "convex_decomposition": "dgn_warp.objects",
+    "GraspSet": "dgn_warp.grasps",
+    "SynthesisConfig": "dgn_warp.config",
+    "AnnealingConfig": "dgn_warp.annealing",
+    "InitConfig": "dgn_warp.initialization",
+    "EnergyWeights": "dgn_warp.energy",
+    "FilterConfig": "dgn_warp.filter",
+    "GraspEnergy": "dgn_warp.energy",
+    "synthesize": "dgn_warp.synthesis",
+    "SynthesisResult": "dgn_warp.synthesis",
+    "write_grasp_stage": "dgn_warp.stages",
+    "read_grasp_stage": "dgn_warp.stages",
+    "check_grasp_stage": "dgn_warp.stages",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    # Lazy: `import dgn_warp` stays cheap; Warp, trimesh and pxr load on first use.
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'dgn_warp' has no attribute '{name}'")
+
+
+def __dir__():
+    return __all__

@@ -152,6 +152,9 @@ def cmd_info(a) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    import warp as wp
+
+    wp.config.quiet = True  # compile times are reported in our own summary
     try:
         return {"synth": cmd_synth, "info": cmd_info}[args.command](args)
     except InputError as e:

@@ -49,7 +49,7 @@ class GraspEnergy:
     TERMS = ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")
 
     def __init__(self, hand: HandArrays, obj: ObjectArrays, n_grasp: int, n_contact: int = 4,
-                 weights: EnergyWeights = EnergyWeights()):
+                 weights: EnergyWeights = EnergyWeights(), fused_penetration: bool = True):
         self.hand = hand
         self.obj = obj
         self.n_grasp = n_grasp
@@ -74,6 +74,10 @@ class GraspEnergy:
         self.E_spen = z(n_grasp)
         self.E_joints = z(n_grasp)
         self.energy = z(n_grasp)
+        # fused reverse penetration: value and gradient in one pass, gradient applied by a recorded callback
+        self.fused_penetration = fused_penetration
+        self.pen_d_rot = wp.zeros((n_grasp, G), dtype=wp.mat33, device=dev)
+        self.pen_d_pos = wp.zeros((n_grasp, G), dtype=wp.vec3, device=dev)
         self.ones = wp.ones(n_grasp, dtype=float, device=dev)
         self.max_dist = 10.0 * obj.radius + 1.0  # far enough that every query finds the closest point
         self._accumulated = (self.force_sum, self.torque_sum, self.E_dis, self.E_pen, self.E_spen, self.E_joints)
@@ -97,9 +101,12 @@ class GraspEnergy:
                           self.max_dist],
                   outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum, self.E_dis])
         wp.launch(K.force_closure, dim=n, device=dev, inputs=[self.force_sum, self.torque_sum], outputs=[self.E_fc])
-        wp.launch(K.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
-                  inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
-                          self.obj.surface_points], outputs=[self.E_pen])
+        if self.fused_penetration:
+            self._reverse_penetration_fused()
+        else:
+            wp.launch(K.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
+                      inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
+                              self.obj.surface_points], outputs=[self.E_pen])
         wp.launch(K.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
                   inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
                           self.max_dist], outputs=[self.E_pen])
@@ -117,6 +124,21 @@ class GraspEnergy:
                   inputs=[self.E_fc, self.E_dis, self.E_pen, self.E_spen, self.E_joints,
                           w.fc, w.dis, w.pen, w.spen, w.joints], outputs=[self.energy])
         return self.energy
+
+    def _reverse_penetration_fused(self) -> None:
+        h, n, dev = self.hand, self.n_grasp, self.device
+        G = h.geom_type.shape[0]
+        wp.launch(K.reverse_penetration_fused, dim=(n, G), device=dev,
+                  inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
+                          self.obj.surface_points], outputs=[self.E_pen, self.pen_d_rot, self.pen_d_pos])
+        tape = getattr(wp._src.context.runtime, "tape", None)  # the tape being recorded, if any
+        if tape is not None:
+            def backward():
+                wp.launch(K.reverse_penetration_adjoint, dim=(n, G), device=dev,
+                          inputs=[self.E_pen.grad, self.pen_d_rot, self.pen_d_pos],
+                          outputs=[self.geom_rot.grad, self.geom_pos.grad])
+
+            tape.record_func(backward, arrays=[self.E_pen, self.geom_rot, self.geom_pos])
 
     def terms_numpy(self) -> dict[str, np.ndarray]:
         return {t: getattr(self, t).numpy().copy() for t in self.TERMS}

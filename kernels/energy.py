@@ -15,7 +15,7 @@ Terms (one value per grasp, shape (n_grasp,)):
 
 import warp as wp
 
-from .geometry import sd_geom
+from .geometry import GEOM_BOX, GEOM_CAPSULE, sd_geom
 from .object_sdf import object_penetration, object_sdf
 
 
@@ -154,3 +154,82 @@ def weighted_sum(
     g = wp.tid()
     energy[g] = (w_fc * e_fc[g] + w_dis * e_dis[g] + w_pen * e_pen[g] + w_spen * e_spen[g]
                  + w_joints * e_joints[g])
+
+
+@wp.func
+def sd_geom_grad(kind: int, p: wp.vec3, size: wp.vec3) -> wp.vec3:
+    """Gradient of ``sd_geom`` with respect to the point, in the geom frame (valid where the point is inside)."""
+    if kind == GEOM_CAPSULE:
+        z = wp.clamp(p[2], -size[1], size[1])
+        r = p - wp.vec3(0.0, 0.0, z)
+        length = wp.length(r)
+        if length > 1.0e-9:
+            return r / length
+        return wp.vec3(1.0, 0.0, 0.0)
+    if kind == GEOM_BOX:
+        # inside a box the distance is to the nearest face: the gradient is that face's normal
+        q = wp.vec3(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
+        if q[0] >= q[1] and q[0] >= q[2]:
+            return wp.vec3(wp.sign(p[0]), 0.0, 0.0)
+        if q[1] >= q[2]:
+            return wp.vec3(0.0, wp.sign(p[1]), 0.0)
+        return wp.vec3(0.0, 0.0, wp.sign(p[2]))
+    length = wp.length(p)
+    if length > 1.0e-9:
+        return p / length
+    return wp.vec3(1.0, 0.0, 0.0)
+
+
+@wp.kernel(enable_backward=False)
+def reverse_penetration_fused(
+    geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
+    geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    geom_type: wp.array[int],  # (G,)
+    geom_size: wp.array[wp.vec3],  # (G,) [m]
+    geom_bound: wp.array[float],  # (G,) [m]
+    object_points: wp.array[wp.vec3],  # (P,) [m]
+    e_pen: wp.array[float],  # out (n_grasp,), accumulated
+    d_rot: wp.array2d[wp.mat33],  # out (n_grasp, G) dE_pen/d geom_rot
+    d_pos: wp.array2d[wp.vec3],  # out (n_grasp, G) [1] dE_pen/d geom_pos
+):
+    """``reverse_penetration`` and its gradient in one pass: one thread per (grasp, primitive) loops over the
+    object points with the primitive's frame in registers, so the backward pass needs no replay and the energy
+    needs one atomic per primitive instead of one per penetrating point."""
+    g, i = wp.tid()
+    R = geom_rot[g, i]
+    c = geom_pos[g, i]
+    kind = geom_type[i]
+    size = geom_size[i]
+    bound_sq = geom_bound[i] * geom_bound[i]
+    e = float(0.0)
+    dc = wp.vec3(0.0)
+    dR = wp.mat33(0.0)
+    for p in range(object_points.shape[0]):
+        rel = object_points[p] - c
+        if wp.length_sq(rel) < bound_sq:
+            local = wp.transpose(R) @ rel
+            d = sd_geom(kind, local, size)
+            if d < 0.0:
+                grad = sd_geom_grad(kind, local, size)
+                e = e - d
+                # E = -sd(R^T (x - c)):  dE/dc = R grad,  dE/dR = -(x - c) grad^T
+                dc = dc + R @ grad
+                dR = dR - wp.outer(rel, grad)
+    if e > 0.0:
+        wp.atomic_add(e_pen, g, e)
+    d_rot[g, i] = dR
+    d_pos[g, i] = dc
+
+
+@wp.kernel(enable_backward=False)
+def reverse_penetration_adjoint(
+    adj_e_pen: wp.array[float],  # (n_grasp,) incoming gradient
+    d_rot: wp.array2d[wp.mat33],  # (n_grasp, G)
+    d_pos: wp.array2d[wp.vec3],  # (n_grasp, G)
+    adj_geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) accumulated
+    adj_geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) accumulated
+):
+    g, i = wp.tid()
+    a = adj_e_pen[g]
+    adj_geom_rot[g, i] = adj_geom_rot[g, i] + a * d_rot[g, i]
+    adj_geom_pos[g, i] = adj_geom_pos[g, i] + a * d_pos[g, i]

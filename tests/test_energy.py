@@ -161,3 +161,23 @@ def test_penetration_depth_of_a_pushed_hand(shadow, device):
     E.forward(wp.array(pose, dtype=float, device=device), wp.zeros((1, 4), dtype=int, device=device))
     got = E.penetration_depth()[0]
     assert abs(got - depth) < 5e-4, got
+
+
+def test_fused_reverse_penetration_matches_tape_version(shadow, box_mesh, device):
+    """The fused value-and-gradient penetration kernel equals the autodiff kernel, value and gradient."""
+    n = 2
+    p0 = _poses(shadow, box_mesh, n, 0.45)
+    contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
+    out = {}
+    for fused in (True, False):
+        E = _energy(shadow, box_mesh, device, n)
+        E.fused_penetration = fused
+        pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
+        tape = wp.Tape()
+        with tape:
+            E.forward(pose, contacts)
+        tape.backward(grads={E.E_pen: E.ones})
+        out[fused] = (E.E_pen.numpy().copy(), pose.grad.numpy().copy())
+    assert np.all(out[False][0] > 0)
+    np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-4)
+    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-3, atol=1e-3)
