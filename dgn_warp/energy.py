@@ -29,10 +29,20 @@ class EnergyWeights:
 
 
 class ObjectArrays:
-    """The object on a device: a ``wp.Mesh`` (winding-number sign) and its surface samples."""
+    """The object on a device: a ``wp.Mesh`` and its surface samples.
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None):
+    ``winding`` selects the sign test of the signed distance: None picks the fast face-normal test for watertight
+    meshes and the winding number (robust to holes) otherwise.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None,
+                 winding: bool | None = None):
         device = wp.get_device(device)
+        if winding is None:
+            import trimesh
+
+            winding = not trimesh.Trimesh(vertices, faces, process=False).is_watertight
+        self.winding = int(bool(winding))
         self.device = device
         self.points = wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=device)
         self.indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
@@ -78,8 +88,10 @@ class GraspEnergy:
         self.fused_penetration = fused_penetration
         self.pen_d_rot = wp.zeros((n_grasp, G), dtype=wp.mat33, device=dev)
         self.pen_d_pos = wp.zeros((n_grasp, G), dtype=wp.vec3, device=dev)
+        self.sphere_d_pos = wp.zeros((n_grasp, S), dtype=wp.vec3, device=dev)
         self.ones = wp.ones(n_grasp, dtype=float, device=dev)
         self.max_dist = 10.0 * obj.radius + 1.0  # far enough that every query finds the closest point
+        self.bury_reach = 0.05  # [m] hand spheres buried deeper than this are left to the reverse term
         self._accumulated = (self.force_sum, self.torque_sum, self.E_dis, self.E_pen, self.E_spen, self.E_joints)
 
     def forward(self, pose: wp.array, contact_idx: wp.array) -> wp.array:
@@ -98,7 +110,7 @@ class GraspEnergy:
                   inputs=[self.link_rot, self.link_pos, h.sphere_link, h.sphere_center], outputs=[self.sphere_pos])
         wp.launch(K.contact_terms, dim=(n, self.n_contact), device=dev,
                   inputs=[self.obj.mesh.id, self.link_rot, self.link_pos, contact_idx, h.cand_link, h.cand_point,
-                          self.max_dist],
+                          self.max_dist, self.obj.winding],
                   outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum, self.E_dis])
         wp.launch(K.force_closure, dim=n, device=dev, inputs=[self.force_sum, self.torque_sum], outputs=[self.E_fc])
         if self.fused_penetration:
@@ -107,9 +119,12 @@ class GraspEnergy:
             wp.launch(K.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
                       inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
                               self.obj.surface_points], outputs=[self.E_pen])
-        wp.launch(K.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
-                  inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
-                          self.max_dist], outputs=[self.E_pen])
+        if self.fused_penetration:
+            self._sphere_penetration_fused()
+        else:
+            wp.launch(K.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
+                      inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
+                              self.bury_reach, self.obj.winding], outputs=[self.E_pen])
         if h.sphere_pairs.shape[0] > 0:
             wp.launch(K.self_penetration, dim=(n, h.sphere_pairs.shape[0]), device=dev,
                       inputs=[self.sphere_pos, h.sphere_radius, h.sphere_pairs], outputs=[self.E_spen])
@@ -140,6 +155,20 @@ class GraspEnergy:
 
             tape.record_func(backward, arrays=[self.E_pen, self.geom_rot, self.geom_pos])
 
+    def _sphere_penetration_fused(self) -> None:
+        h, n, dev = self.hand, self.n_grasp, self.device
+        S = h.sphere_radius.shape[0]
+        wp.launch(K.sphere_penetration_fused, dim=(n, S), device=dev,
+                  inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
+                          self.bury_reach, self.obj.winding], outputs=[self.E_pen, self.sphere_d_pos])
+        tape = getattr(wp._src.context.runtime, "tape", None)
+        if tape is not None:
+            def backward():
+                wp.launch(K.sphere_penetration_adjoint, dim=(n, S), device=dev,
+                          inputs=[self.E_pen.grad, self.sphere_d_pos], outputs=[self.sphere_pos.grad])
+
+            tape.record_func(backward, arrays=[self.E_pen, self.sphere_pos])
+
     def terms_numpy(self) -> dict[str, np.ndarray]:
         return {t: getattr(self, t).numpy().copy() for t in self.TERMS}
 
@@ -152,5 +181,5 @@ class GraspEnergy:
                   outputs=[depth])
         wp.launch(penetration.sphere_depth, dim=(n, h.sphere_radius.shape[0]), device=dev,
                   inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
-                          self.max_dist], outputs=[depth])
+                          self.bury_reach, self.obj.winding], outputs=[depth])
         return depth.numpy()

@@ -16,7 +16,7 @@ Terms (one value per grasp, shape (n_grasp,)):
 import warp as wp
 
 from .geometry import GEOM_BOX, GEOM_CAPSULE, sd_geom
-from .object_sdf import object_penetration, object_sdf
+from .object_sdf import object_penetration, object_penetration_grad, object_sdf
 
 
 @wp.kernel
@@ -28,6 +28,7 @@ def contact_terms(
     cand_link: wp.array[int],  # (K,)
     cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
     max_dist: float,  # [m] query radius for the object's closest point
+    winding: int,  # 1: winding-number sign (open meshes), 0: face-normal sign
     contact_pos: wp.array2d[wp.vec3],  # out (n_grasp, n_contact) [m]
     contact_dist: wp.array2d[float],  # out (n_grasp, n_contact) [m] signed
     force_sum: wp.array[wp.vec3],  # out (n_grasp,) sum of unit normals
@@ -38,7 +39,7 @@ def contact_terms(
     k = contact_idx[g, i]
     li = cand_link[k]
     x = link_rot[g, li] @ cand_point[k] + link_pos[g, li]
-    d, n = object_sdf(mesh, x, max_dist)
+    d, n = object_sdf(mesh, x, max_dist, winding)
     contact_pos[g, i] = x
     contact_dist[g, i] = d
     wp.atomic_add(force_sum, g, n)
@@ -85,10 +86,11 @@ def sphere_penetration(
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,  # [m] query radius for buried spheres
+    winding: int,
     e_pen: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, s = wp.tid()
-    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist)
+    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist, winding)
     if pen > 0.0:
         wp.atomic_add(e_pen, g, pen)
 
@@ -233,3 +235,33 @@ def reverse_penetration_adjoint(
     a = adj_e_pen[g]
     adj_geom_rot[g, i] = adj_geom_rot[g, i] + a * d_rot[g, i]
     adj_geom_pos[g, i] = adj_geom_pos[g, i] + a * d_pos[g, i]
+
+
+@wp.kernel(enable_backward=False)
+def sphere_penetration_fused(
+    mesh: wp.uint64,
+    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    sphere_radius: wp.array[float],  # (S,) [m]
+    lower: wp.vec3,
+    upper: wp.vec3,
+    max_dist: float,
+    winding: int,
+    e_pen: wp.array[float],  # out (n_grasp,), accumulated
+    d_pos: wp.array2d[wp.vec3],  # out (n_grasp, S) dE/d sphere_pos
+):
+    """``sphere_penetration`` and its gradient in one pass, so the backward pass repeats no mesh query."""
+    g, s = wp.tid()
+    pen, grad = object_penetration_grad(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist, winding)
+    if pen > 0.0:
+        wp.atomic_add(e_pen, g, pen)
+    d_pos[g, s] = grad
+
+
+@wp.kernel(enable_backward=False)
+def sphere_penetration_adjoint(
+    adj_e_pen: wp.array[float],  # (n_grasp,)
+    d_pos: wp.array2d[wp.vec3],  # (n_grasp, S)
+    adj_sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) accumulated
+):
+    g, s = wp.tid()
+    adj_sphere_pos[g, s] = adj_sphere_pos[g, s] + adj_e_pen[g] * d_pos[g, s]

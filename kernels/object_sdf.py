@@ -1,17 +1,29 @@
 """The object's signed distance (negative inside) and outward normal, on a ``wp.Mesh``.
 
-The sign comes from the generalized winding number, so open or non-watertight meshes still get a sensible inside;
-the mesh must be built with ``support_winding_number=True``. The distance is differentiable in the query point:
-the closest point is held fixed, so d(distance)/dx is the unit direction away from the surface.
+Two ways to get the sign, chosen per object by the ``winding`` flag:
+- ``winding = 1``: the generalized winding number, robust for open or non-watertight meshes (the mesh must be
+  built with ``support_winding_number=True``); about 15x slower per query on CPU.
+- ``winding = 0``: the closest face's normal, exact for closed, consistently oriented meshes.
+``ObjectArrays`` picks the normal test for watertight meshes and the winding number otherwise.
+
+The distance is differentiable in the query point: the closest point is held fixed, so d(distance)/dx is the unit
+direction away from the surface.
 """
 
 import warp as wp
 
 
 @wp.func
-def object_sdf(mesh: wp.uint64, x: wp.vec3, max_dist: float):
+def closest_point(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: int):
+    if winding != 0:
+        return wp.mesh_query_point_sign_winding_number(mesh, x, max_dist, 2.0, 0.5)
+    return wp.mesh_query_point_sign_normal(mesh, x, max_dist)
+
+
+@wp.func
+def object_sdf(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: int):
     """Signed distance [m] and outward unit normal at the closest surface point; ``(max_dist, 0)`` if none."""
-    q = wp.mesh_query_point_sign_winding_number(mesh, x, max_dist, 2.0, 0.5)
+    q = closest_point(mesh, x, max_dist, winding)
     d = max_dist
     n = wp.vec3(0.0)
     if q.result:
@@ -31,33 +43,58 @@ def object_sdf_points(
     mesh: wp.uint64,
     points: wp.array[wp.vec3],  # (P,) [m] object frame
     max_dist: float,
+    winding: int,
     distance: wp.array[float],  # out (P,) [m], negative inside
     normal: wp.array[wp.vec3],  # out (P,) outward unit normal
 ):
     i = wp.tid()
-    d, n = object_sdf(mesh, points[i], max_dist)
+    d, n = object_sdf(mesh, points[i], max_dist, winding)
     distance[i] = d
     normal[i] = n
 
 
 @wp.func
-def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3, far: float):
+def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3, reach: float,
+                       winding: int):
     """How deep [m] a sphere of ``radius`` at ``x`` reaches into the object (0 when clear).
 
-    A bounded closest-point query rejects spheres clear of the surface cheaply; only spheres near the surface,
-    or with their centre inside the object's bounding box and no surface within reach (possibly buried deep),
-    pay for the winding-number sign.
+    Bounded closest-point queries keep this cheap for the hundreds of hand spheres per grasp. A sphere with no
+    surface within its radius is checked for being buried only when its centre is inside the object's bounding
+    box, and only to ``reach`` [m] deep.
     """
-    near = wp.mesh_query_point_no_sign(mesh, x, radius)
+    pen, grad = object_penetration_grad(mesh, x, radius, lower, upper, reach, winding)
+    return pen
+
+
+@wp.func
+def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3,
+                            reach: float, winding: int):
+    """``object_penetration`` and its gradient with respect to ``x`` (the closest point held fixed)."""
     pen = float(0.0)
-    if near.result:
-        d, n = object_sdf(mesh, x, radius)
-        pen = wp.max(radius - d, 0.0)
+    grad = wp.vec3(0.0)
+    q = closest_point(mesh, x, radius, winding)
+    if q.result:
+        cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        diff = x - cp
+        dist = wp.length(diff)
+        d = q.sign * dist
+        if radius - d > 0.0:
+            pen = radius - d
+            if dist > 1.0e-9:
+                grad = -q.sign * diff / dist
+            else:
+                grad = -wp.mesh_eval_face_normal(mesh, q.face)
     else:
         inside_box = x[0] > lower[0] and x[1] > lower[1] and x[2] > lower[2]
         inside_box = inside_box and x[0] < upper[0] and x[1] < upper[1] and x[2] < upper[2]
         if inside_box:
-            d, n = object_sdf(mesh, x, far)
-            if d < 0.0:
-                pen = radius - d
-    return pen
+            deep = closest_point(mesh, x, reach, winding)
+            if deep.result:
+                if deep.sign < 0.0:
+                    cp = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
+                    diff = x - cp
+                    dist = wp.length(diff)
+                    pen = radius + dist
+                    if dist > 1.0e-9:
+                        grad = diff / dist
+    return pen, grad

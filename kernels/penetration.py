@@ -33,9 +33,10 @@ def sphere_depth(
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,
+    winding: int,
     depth: wp.array[float],  # out (n_grasp,) [m], max over spheres of (radius - object distance); init to 0
 ):
     g, s = wp.tid()
-    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist)
+    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist, winding)
     if pen > 0.0:
         wp.atomic_max(depth, g, pen)

@@ -102,17 +102,18 @@ def test_object_sdf_matches_trimesh(device):
     near = trimesh.sample.sample_surface(mesh, 300, seed=1)[0] + rng.normal(size=(300, 3)) * 0.01
     far = rng.uniform(-0.08, 0.08, size=(300, 3))
     pts = np.concatenate([near, far])
-    obj = ObjectArrays(mesh.vertices, mesh.faces, pts[:1], device)
-    d = wp.zeros(len(pts), dtype=float, device=device)
-    nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
-    wp.launch(object_sdf_points, dim=len(pts), device=device,
-              inputs=[obj.mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3, device=device), 1.0],
-              outputs=[d, nrm])
     ref = -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
     assert (ref < 0).sum() > 50 and (ref > 0).sum() > 50, "need points on both sides"
-    np.testing.assert_allclose(d.numpy(), ref, atol=1e-5)
-    n = nrm.numpy()
-    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-4)
+    for winding in (0, 1):
+        obj = ObjectArrays(mesh.vertices, mesh.faces, pts[:1], device, winding=bool(winding))
+        d = wp.zeros(len(pts), dtype=float, device=device)
+        nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
+        wp.launch(object_sdf_points, dim=len(pts), device=device,
+                  inputs=[obj.mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3, device=device), 1.0,
+                          obj.winding], outputs=[d, nrm])
+        np.testing.assert_allclose(d.numpy(), ref, atol=1e-5)
+        n = nrm.numpy()
+        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-4)
 
 
 def test_object_sdf_sign_on_open_mesh(device):
@@ -124,10 +125,12 @@ def test_object_sdf_sign_on_open_mesh(device):
     assert not open_mesh.is_watertight
     pts = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, 0.01], [0.2, 0.0, 0.0], [0.0, 0.0, -0.3]], np.float32)
     obj = ObjectArrays(open_mesh.vertices, open_mesh.faces, pts[:1], device)
+    assert obj.winding == 1, "an open mesh must get the winding-number sign"
     d = wp.zeros(len(pts), dtype=float, device=device)
     nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
     wp.launch(object_sdf_points, dim=len(pts), device=device,
-              inputs=[obj.mesh.id, wp.array(pts, dtype=wp.vec3, device=device), 1.0], outputs=[d, nrm])
+              inputs=[obj.mesh.id, wp.array(pts, dtype=wp.vec3, device=device), 1.0, obj.winding],
+              outputs=[d, nrm])
     d = d.numpy()
     assert d[0] < 0 and d[1] < 0 and d[2] > 0 and d[3] > 0
 
@@ -163,8 +166,8 @@ def test_penetration_depth_of_a_pushed_hand(shadow, device):
     assert abs(got - depth) < 5e-4, got
 
 
-def test_fused_reverse_penetration_matches_tape_version(shadow, box_mesh, device):
-    """The fused value-and-gradient penetration kernel equals the autodiff kernel, value and gradient."""
+def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
+    """The fused value-and-gradient penetration kernels equal the autodiff kernels, value and gradient."""
     n = 2
     p0 = _poses(shadow, box_mesh, n, 0.45)
     contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)

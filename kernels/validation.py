@@ -1,0 +1,68 @@
+"""Kernels of the physics validation (``dgn_warp.validation``): per-world set-up and end-of-run measurements on a
+Newton model of identical worlds (``bodies_per_world`` bodies each, the object at local body ``object_body``)."""
+
+import warp as wp
+
+from .object_sdf import object_sdf
+
+
+@wp.kernel
+def set_object_force(
+    force: wp.array[wp.vec3],  # (W,) [N] world frame, at the object's centre of mass
+    bodies_per_world: int,
+    object_body: int,
+    body_f: wp.array[wp.spatial_vector],  # out (W * bodies_per_world,)
+):
+    """The gravity of the test direction as an external force on each world's object (the worlds have no
+    gravity, so the hand has none)."""
+    w = wp.tid()
+    f = force[w]
+    body_f[w * bodies_per_world + object_body] = wp.spatial_vector(f, wp.vec3(0.0))
+
+
+@wp.kernel
+def hand_object_distance(
+    body_q: wp.array[wp.transform],  # (W * bodies_per_world,)
+    bodies_per_world: int,
+    object_body: int,
+    sample_body: wp.array[int],  # (P,) local body index of each hand surface sample
+    sample_point: wp.array[wp.vec3],  # (P,) [m] in that body's frame
+    mesh: wp.uint64,  # the object mesh, object frame (winding-number sign)
+    max_dist: float,  # [m] query radius; farther counts as max_dist
+    winding: int,  # sign test: 1 winding number (open meshes), 0 face normals (closed meshes)
+    distance: wp.array[float],  # out (W,) [m], min signed distance (negative: inside); init to max_dist
+):
+    """Smallest signed distance from the hand's surface samples to the object, per world: the hand still touches
+    the object when it is below the touch threshold."""
+    w, s = wp.tid()
+    base = w * bodies_per_world
+    x = wp.transform_point(body_q[base + sample_body[s]], sample_point[s])
+    x_obj = wp.transform_point(wp.transform_inverse(body_q[base + object_body]), x)
+    d, n = object_sdf(mesh, x_obj, max_dist, winding)
+    wp.atomic_min(distance, w, d)
+
+
+@wp.kernel
+def object_motion(
+    body_q: wp.array[wp.transform],  # (W * bodies_per_world,) final poses
+    initial_q: wp.array[wp.transform],  # (W,) the object's initial pose
+    com: wp.vec3,  # [m] the object's centre of mass in its body frame
+    bodies_per_world: int,
+    object_body: int,
+    displacement: wp.array[float],  # out (W,) [m], centre-of-mass travel
+    rotation: wp.array[float],  # out (W,) [deg], angle of the relative rotation
+):
+    """How far the object's centre of mass moved and how much it turned, per world (palm frame: relative to the
+    palm). Non-finite poses (a diverged simulation) give +inf."""
+    w = wp.tid()
+    X = body_q[w * bodies_per_world + object_body]
+    X0 = initial_q[w]
+    d = wp.length(wp.transform_point(X, com) - wp.transform_point(X0, com))
+    dq = wp.transform_get_rotation(X) * wp.quat_inverse(wp.transform_get_rotation(X0))
+    c = wp.min(wp.abs(dq[3]) / wp.max(wp.length(dq), 1.0e-12), 1.0)
+    a = 2.0 * wp.acos(c) * 57.29577951308232
+    if not (wp.isfinite(d) and wp.isfinite(a)):
+        d = wp.inf
+        a = wp.inf
+    displacement[w] = d
+    rotation[w] = a
