@@ -1,0 +1,102 @@
+"""The command line as a user runs it: clean one-line errors with exit code 2 and no output file, and a tiny run."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dgn_warp.cli import main as cli_main
+
+
+def run_cli(*args, cwd=None):
+    env = dict(os.environ)
+    p = subprocess.run([sys.executable, "-m", "dgn_warp.cli", *args], capture_output=True, text=True, cwd=cwd,
+                       env=env, timeout=600)
+    return p.returncode, p.stdout, p.stderr
+
+
+def assert_clean_error(rc, err, needle, out_path):
+    assert rc == 2, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert needle in lines[0], lines[0]
+    assert not os.path.exists(out_path)
+    assert not any(f.startswith(".tmp-") for f in os.listdir(os.path.dirname(out_path)))
+
+
+def _bad_files(tmp_path):
+    files = {}
+    (tmp_path / "empty.obj").write_text("")
+    files["empty"] = tmp_path / "empty.obj"
+    (tmp_path / "garbage.stl").write_bytes(b"\x00\x01not a mesh at all" * 7)
+    files["garbage"] = tmp_path / "garbage.stl"
+    (tmp_path / "nan.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 nan 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 2 4\nf 2 3 4\n")
+    files["nan"] = tmp_path / "nan.obj"
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
+    files["degenerate"] = tmp_path / "flat.obj"
+    files["missing"] = tmp_path / "does_not_exist.obj"
+    return files
+
+
+@pytest.mark.parametrize("case", ["empty", "garbage", "nan", "degenerate", "missing"])
+def test_bad_object_gives_clean_error(tmp_path, case, capsys):
+    path = _bad_files(tmp_path)[case]
+    out = tmp_path / "out.usda"
+    rc = cli_main(["synth", "--object", str(path), "--out", str(out), "--num", "2", "--steps", "2", "--quiet"])
+    err = capsys.readouterr().err
+    assert_clean_error(rc, err, os.path.basename(str(path)), str(out))
+
+
+def test_unknown_hand(tmp_path, capsys):
+    out = tmp_path / "out.usda"
+    rc = cli_main(["synth", "--hand", "octopus", "--out", str(out), "--quiet"])
+    assert_clean_error(rc, capsys.readouterr().err, "octopus", str(out))
+
+
+def test_malformed_hand_spec_and_mjcf(tmp_path, capsys):
+    out = tmp_path / "out.usda"
+    spec = tmp_path / "bad.json"
+    spec.write_text("{ not json")
+    rc = cli_main(["synth", "--hand", str(spec), "--out", str(out), "--quiet"])
+    assert_clean_error(rc, capsys.readouterr().err, "bad.json", str(out))
+    mjcf = tmp_path / "broken.xml"
+    mjcf.write_text("<mujoco><worldbody><body name='palm'>")
+    spec2 = tmp_path / "hand.json"
+    spec2.write_text('{"mjcf": {"file": "broken.xml", "root_body": "palm"}, "canonical_pose": {}, '
+                     '"palm_normal": [0, -1, 0], "palm_center": [0, 0, 0], "generated": {"contact_links": []}}')
+    rc = cli_main(["synth", "--hand", str(spec2), "--out", str(out), "--quiet"])
+    assert_clean_error(rc, capsys.readouterr().err, "broken.xml", str(out))
+
+
+def test_bad_arguments(tmp_path, capsys):
+    out = tmp_path / "out.usda"
+    rc = cli_main(["synth", "--out", str(tmp_path / "grasps.txt"), "--quiet"])
+    assert_clean_error(rc, capsys.readouterr().err, "grasps.txt", str(out))
+    rc = cli_main(["synth", "--out", str(tmp_path / "no" / "such" / "dir.usda"), "--quiet"])
+    assert_clean_error(rc, capsys.readouterr().err, "does not exist", str(out))
+    import warp as wp
+
+    if not wp.is_cuda_available():
+        rc = cli_main(["synth", "--device", "cuda", "--out", str(out), "--quiet"])
+        assert_clean_error(rc, capsys.readouterr().err, "--device cuda", str(out))
+    for bad in (["--scale", "-1"], ["--scale", "nan"], ["--num", "0"], ["--steps", "x"]):
+        with pytest.raises(SystemExit) as e:
+            cli_main(["synth", *bad, "--out", str(out)])
+        assert e.value.code == 2
+        assert not out.exists()
+
+
+def test_tiny_synth_run_writes_a_valid_stage(tmp_path):
+    from dgn_warp.stages import check_grasp_stage, read_grasp_stage
+
+    out = tmp_path / "tiny.usda"
+    rc, so, se = run_cli("synth", "--object", "box", "--num", "3", "--steps", "20", "--out", str(out), "--quiet")
+    assert rc == 0, se
+    assert "passed filter" in so and str(out) in so
+    assert check_grasp_stage(str(out)) == []
+    grasps, info = read_grasp_stage(str(out))
+    assert len(grasps) == 3 and info["object_source"] == "box"
+    assert np.all(np.isfinite(grasps.root_position)) and np.all(np.isfinite(grasps.energy))
