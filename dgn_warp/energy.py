@@ -145,7 +145,8 @@ class GraspEnergy:
         G = h.geom_type.shape[0]
         wp.launch(K.reverse_penetration_fused, dim=(n, G), device=dev,
                   inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
-                          self.obj.surface_points], outputs=[self.E_pen, self.pen_d_rot, self.pen_d_pos])
+                          self.obj.surface_points], outputs=[self.E_pen, self.pen_d_rot, self.pen_d_pos],
+                  record_tape=False)  # its gradient is recorded below as a function
         tape = getattr(wp._src.context.runtime, "tape", None)  # the tape being recorded, if any
         if tape is not None:
             def backward():
@@ -160,7 +161,8 @@ class GraspEnergy:
         S = h.sphere_radius.shape[0]
         wp.launch(K.sphere_penetration_fused, dim=(n, S), device=dev,
                   inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
-                          self.bury_reach, self.obj.winding], outputs=[self.E_pen, self.sphere_d_pos])
+                          self.bury_reach, self.obj.winding], outputs=[self.E_pen, self.sphere_d_pos],
+                  record_tape=False)
         tape = getattr(wp._src.context.runtime, "tape", None)
         if tape is not None:
             def backward():
