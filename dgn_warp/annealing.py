@@ -33,7 +33,11 @@ class AnnealingConfig:
     temperature_decay: float = 0.95
     temperature_interval: int | None = None  # None -> 30 * steps / 6000
     rmsprop_mu: float = 0.98  # weight of the newest squared gradient in the running mean (reference's value)
-    resample_probability: float = 0.5  # chance per step that each contact index is redrawn
+    resample_probability: float = 0.5  # chance per step that each contact index is redrawn, at the start
+    # ... at the last step, geometric in between; None keeps it constant, as the reference does. Late in a short
+    # run a redrawn contact is almost always rejected, so lowering the rate lets accepted steps refine contacts.
+    resample_probability_end: float | None = 0.1
+    project_joint_limits: bool = True  # clamp proposed joint angles to their limits (the reference does not)
     n_contact: int = 4
 
     def intervals(self) -> tuple[int, int]:
@@ -90,9 +94,11 @@ class Annealer:
         s_int, t_int = c.intervals()
         wp.launch(K.rmsprop_proposal, dim=(n, D), device=dev,
                   inputs=[self.pose, self.grad, self.ema, self.step_counter, c.step_size, c.step_decay, s_int,
-                          c.rmsprop_mu], outputs=[self.pose_prop])
+                          c.rmsprop_mu, e.hand.joint_lower, e.hand.joint_upper, int(c.project_joint_limits)],
+                  outputs=[self.pose_prop])
+        p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
         wp.launch(K.resample_contacts, dim=(n, c.n_contact), device=dev,
-                  inputs=[self.contacts, self.step_counter, self.seed, c.resample_probability,
+                  inputs=[self.contacts, self.step_counter, self.seed, c.resample_probability, p_end, c.steps,
                           e.hand.cand_link.shape[0]], outputs=[self.contacts_prop])
         self._evaluate_proposal()
         wp.launch(K.metropolis_accept, dim=n, device=dev,

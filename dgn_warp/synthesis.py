@@ -24,6 +24,8 @@ class SynthesisResult:
     grasps: GraspSet
     timings: dict[str, float]  # seconds per stage
     device: str
+    contact_indices: np.ndarray  # (N, n_contact) int32, indices into the hand's contact candidates
+    contact_points: np.ndarray  # (N, n_contact, 3) float32 [m], the final contact points in the object frame
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -72,6 +74,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     batch = int(config.batch_size or n_total)
     ac = config.annealing
     results = []
+    contact_idx, contact_pts = [], []
     t_init = t_opt = t_eval = 0.0
     rng = np.random.default_rng(config.seed)
     for b0 in range(0, n_total, batch):
@@ -106,11 +109,15 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         cdist = np.abs(energy.contact_dist.numpy()).max(axis=1)
         passed = passes_filter(terms, cdist, pen, config.filter)
         pose = opt.pose.numpy()
+        contact_idx.append(opt.contacts.numpy())
+        contact_pts.append(energy.contact_pos.numpy())
         results.append(poses_to_grasps(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
         t_eval += time.perf_counter() - t
     timings.update(init=t_init, optimize=t_opt, evaluate=t_eval)
     grasps = _concat(results)
-    return SynthesisResult(grasps=grasps, timings=timings, device=str(device))
+    return SynthesisResult(grasps=grasps, timings=timings, device=str(device),
+                           contact_indices=np.concatenate(contact_idx).astype(np.int32),
+                           contact_points=np.concatenate(contact_pts).astype(np.float32))
 
 
 def _concat(sets: list[GraspSet]) -> GraspSet:

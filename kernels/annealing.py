@@ -17,6 +17,9 @@ def rmsprop_proposal(
     step_decay: float,
     step_interval: int,  # steps between decays
     mu: float,  # weight of the newest squared gradient
+    lower: wp.array[float],  # (J,) [rad] joint limits; joints are projected onto them when `project` is 1
+    upper: wp.array[float],
+    project: int,
     proposal: wp.array2d[float],  # out (n_grasp, D)
 ):
     g, d = wp.tid()
@@ -24,7 +27,10 @@ def rmsprop_proposal(
     gr = grad[g, d]
     e = mu * gr * gr + (1.0 - mu) * ema[g, d]
     ema[g, d] = e
-    proposal[g, d] = pose[g, d] - lr * gr / (wp.sqrt(e) + 1.0e-6)
+    x = pose[g, d] - lr * gr / (wp.sqrt(e) + 1.0e-6)
+    if project != 0 and d >= 9:
+        x = wp.clamp(x, lower[d - 9], upper[d - 9])
+    proposal[g, d] = x
 
 
 @wp.kernel
@@ -32,14 +38,18 @@ def resample_contacts(
     current: wp.array2d[int],  # (n_grasp, n_contact) current contact indices
     step: wp.array[int],
     seed: int,
-    probability: float,  # chance that each index is redrawn
+    probability: float,  # chance that each index is redrawn, at step 0
+    probability_end: float,  # ... at the last step; geometric in between
+    num_steps: int,
     num_candidates: int,
     proposal: wp.array2d[int],  # out (n_grasp, n_contact)
 ):
     g, i = wp.tid()
     state = wp.rand_init(seed + step[0] * 1000003, g * current.shape[1] + i)
     k = current[g, i]
-    if wp.randf(state) < probability:
+    frac = wp.min(float(step[0]) / float(wp.max(num_steps - 1, 1)), 1.0)
+    p = probability * wp.pow(probability_end / probability, frac)
+    if wp.randf(state) < p:
         k = int(wp.randi(state, 0, num_candidates))
     proposal[g, i] = k
 

@@ -1,0 +1,85 @@
+"""Synthesis throughput: grasp-steps per second over a sweep of batch sizes, on the device given.
+
+    python benchmarks/synthesis_throughput.py --device cpu --batches 8,16,32,64 --steps 60
+
+Prints one table. The cold kernel compile time is measured separately, in a subprocess with an empty Warp kernel
+cache; the timed steps run after warm-up, so they exclude compilation (and, on CUDA, graph capture). Speed-ups
+are reported against the smallest batch measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def cold_compile_seconds(device: str) -> float:
+    code = ("import time, warp as wp; wp.config.quiet=True; wp.init(); "
+            "from dgn_warp.warmup import compile_kernels; t=time.perf_counter(); compile_kernels(%r); "
+            "print(time.perf_counter()-t)" % device)
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, WARP_CACHE_PATH=cache)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--object", default="mug")
+    ap.add_argument("--batches", default="8,16,32,64")
+    ap.add_argument("--steps", type=int, default=60, help="timed steps per batch size")
+    ap.add_argument("--warmup", type=int, default=300, help="untimed steps first, so the hands reach the object")
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile measurement")
+    a = ap.parse_args()
+
+    import numpy as np
+    import warp as wp
+
+    wp.config.quiet = True
+    from dgn_warp.annealing import Annealer, AnnealingConfig
+    from dgn_warp.energy import GraspEnergy, ObjectArrays
+    from dgn_warp.hand_arrays import HandArrays
+    from dgn_warp.hands import load_hand
+    from dgn_warp.initialization import initial_poses
+    from dgn_warp.objects import load_object, sample_surface_points
+    from dgn_warp.warmup import compile_kernels
+
+    cold = None if a.no_cold else cold_compile_seconds(a.device)
+    device = wp.get_device(a.device)
+    compile_kernels(device)
+    hand = load_hand("shadow", visuals=False)
+    obj = load_object(a.object)
+    obj_arrays = ObjectArrays(obj.vertices, obj.faces, sample_surface_points(obj, 2000), device)
+    hand_arrays = HandArrays.upload(hand, device)
+    rows = []
+    for n in [int(b) for b in a.batches.split(",")]:
+        energy = GraspEnergy(hand_arrays, obj_arrays, n)
+        opt = Annealer(energy, AnnealingConfig(steps=6000))
+        opt.reset(initial_poses(hand, obj.vertices, obj.faces, n),
+                  np.random.default_rng(0).integers(0, len(hand.contact_link), (n, 4)))
+        for _ in range(a.warmup):
+            opt.step()
+        wp.synchronize_device(device)
+        t = time.perf_counter()
+        for _ in range(a.steps):
+            opt.step()
+        wp.synchronize_device(device)
+        dt = (time.perf_counter() - t) / a.steps
+        rows.append((n, dt))
+    base = rows[0][1] / rows[0][0]  # seconds per grasp-step at the smallest batch
+    name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
+    print(f"device: {name}   object: {a.object}   warm-up steps: {a.warmup}   timed steps: {a.steps}")
+    if cold is not None:
+        print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
+    print(f"{'batch':>6} {'ms/step':>9} {'grasp-steps/s':>14} {'vs batch ' + str(rows[0][0]):>12}")
+    for n, dt in rows:
+        print(f"{n:>6} {dt * 1000:>9.2f} {n / dt:>14.0f} {base / (dt / n):>11.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,37 @@
+"""Initial poses: palms outside the object, facing it, hands clear of it."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from dgn_warp.evaluation import penetration_depth
+from dgn_warp.initialization import InitConfig, initial_poses, pose_to_root
+from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.synthesis import poses_to_grasps
+
+
+@pytest.mark.parametrize("name", ["mug", "plate"])
+def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
+    obj = load_object(name, scale=0.1)
+    n = 64
+    pose = initial_poses(shadow, obj.vertices, obj.faces, n, InitConfig(), seed=0)
+    root, R, joints = pose_to_root(pose)
+    mesh = trimesh.Trimesh(obj.vertices, obj.faces)
+    palm = root + np.einsum("nij,j->ni", R, shadow.palm_center)
+    normal = np.einsum("nij,j->ni", R, shadow.palm_normal)
+    inside = trimesh.proximity.signed_distance(mesh, palm)  # positive inside
+    assert np.all(inside < 0), "every palm centre starts outside the object"
+    closest, dist, _ = trimesh.proximity.closest_point(mesh, palm)
+    to_obj = (closest - palm) / dist[:, None]
+    cos = np.sum(to_obj * normal, axis=1)
+    assert np.all(cos > 0.5), f"palms face the object (worst cosine {cos.min():.2f})"
+    assert np.all(joints >= shadow.joint_lower - 1e-6) and np.all(joints <= shadow.joint_upper + 1e-6)
+    # the hands start clear of the object: no penetration for nearly all of them
+    z = np.zeros(n, np.float32)
+    grasps = poses_to_grasps(shadow, pose, z, {k: z for k in ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")},
+                             np.zeros(n, bool), z)
+    depth = penetration_depth(shadow, grasps, obj.vertices, obj.faces, sample_surface_points(obj, 1000), device=device)
+    assert np.mean(depth == 0) >= 0.9
+    # and spread around it: anchors cover several directions
+    dirs = palm / np.linalg.norm(palm, axis=1, keepdims=True)
+    assert np.linalg.norm(dirs.mean(axis=0)) < 0.5

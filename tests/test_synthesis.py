@@ -1,0 +1,61 @@
+"""End-to-end synthesis on two objects, checked against independent geometry (numpy FK + trimesh)."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from dgn_warp.annealing import AnnealingConfig
+from dgn_warp.config import SynthesisConfig
+from dgn_warp.evaluation import grasps_to_poses
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.initialization import pose_to_root
+from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.synthesis import synthesize
+
+
+def _hand_signed_distance(hand, joints, R0, p0, points):
+    """Reference hand SDF in numpy: min over capsules and boxes, negative inside."""
+    R, p = link_transforms(hand, joints, R0, p0)
+    best = np.full(len(points), np.inf)
+    for g in range(len(hand.geom_names)):
+        li = hand.geom_link[g]
+        Rg = R[li] @ quat_to_matrix(hand.geom_quat[g])
+        c = R[li] @ hand.geom_pos[g] + p[li]
+        local = (points - c) @ Rg
+        s = hand.geom_size[g]
+        if hand.geom_type[g] == 0:
+            z = np.clip(local[:, 2], -s[1], s[1])
+            d = np.linalg.norm(local - np.stack([0 * z, 0 * z, z], 1), axis=1) - s[0]
+        else:
+            q = np.abs(local) - s
+            d = np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+        best = np.minimum(best, d)
+    return best
+
+
+@pytest.mark.parametrize("name", ["bottle", "box"])
+def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name):
+    obj = load_object(name, scale=0.1)
+    cfg = SynthesisConfig(num_grasps=16, seed=1, annealing=AnnealingConfig(steps=600))
+    result = synthesize(shadow, obj, cfg, device="cpu", progress=False)
+    g = result.grasps
+    assert len(g) == 16
+    kept = np.flatnonzero(g.passed_filter)
+    assert len(kept) >= 3, f"only {len(kept)} of 16 grasps passed the filter"
+
+    mesh = trimesh.Trimesh(obj.vertices, obj.faces)
+    surface = sample_surface_points(obj, 2000, seed=5)
+    pose = grasps_to_poses(g)
+    root, R, joints = pose_to_root(pose)
+    for i in kept:
+        # contact points: recomputed from the candidates with numpy FK, then measured with trimesh
+        Rl, pl = link_transforms(shadow, joints[i], R[i], root[i])
+        idx = result.contact_indices[i]
+        li = shadow.contact_link[idx]
+        x = np.einsum("kij,kj->ki", Rl[li], shadow.contact_point[idx]) + pl[li]
+        np.testing.assert_allclose(x, result.contact_points[i], atol=1e-4)
+        d = np.abs(trimesh.proximity.signed_distance(mesh, x))
+        assert d.max() < 0.005, f"grasp {i}: a contact is {1000 * d.max():.1f} mm from the surface"
+        # penetration of object surface points into the hand, with an independent hand SDF
+        depth = np.maximum(-_hand_signed_distance(shadow, joints[i], R[i], root[i], surface), 0).max()
+        assert depth < 0.005, f"grasp {i}: penetration {1000 * depth:.1f} mm"
