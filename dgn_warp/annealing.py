@@ -36,7 +36,7 @@ class AnnealingConfig:
     resample_probability: float = 0.5  # chance per step that each contact index is redrawn, at the start
     # ... at the last step, geometric in between; None keeps it constant, as the reference does. Late in a short
     # run a redrawn contact is almost always rejected, so lowering the rate lets accepted steps refine contacts.
-    resample_probability_end: float | None = 0.1
+    resample_probability_end: float | None = 0.2
     project_joint_limits: bool = True  # clamp proposed joint angles to their limits (the reference does not)
     n_contact: int = 4
 

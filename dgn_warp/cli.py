@@ -17,8 +17,8 @@ import time
 from dgn_warp.errors import InputError
 
 DEFAULT_OBJECT = "mug"
-DEFAULT_NUM = 48
-DEFAULT_STEPS = 1500
+DEFAULT_NUM = 64
+DEFAULT_STEPS = 3000
 
 
 def _positive_int(text: str) -> int:

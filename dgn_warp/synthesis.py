@@ -8,7 +8,7 @@ import time
 import numpy as np
 import warp as wp
 
-from dgn_warp.annealing import Annealer
+from dgn_warp.annealing import Annealer, AnnealingConfig
 from dgn_warp.config import SynthesisConfig
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.filter import passes_filter
@@ -22,7 +22,7 @@ from dgn_warp.initialization import initial_poses, pose_to_root
 @dataclasses.dataclass
 class SynthesisResult:
     grasps: GraspSet
-    timings: dict[str, float]  # seconds per stage
+    timings: dict[str, float]  # seconds per stage (and "bytes_per_grasp": device memory per grasp)
     device: str
     contact_indices: np.ndarray  # (N, n_contact) int32, indices into the hand's contact candidates
     contact_points: np.ndarray  # (N, n_contact, 3) float32 [m], the final contact points in the object frame
@@ -53,6 +53,27 @@ def poses_to_grasps(hand: HandModel, pose: np.ndarray, energy: np.ndarray, terms
     )
 
 
+def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4) -> int:
+    """Device bytes one grasp needs in a batch (energy and optimizer buffers, gradients included)."""
+    probe = 8
+    energy = GraspEnergy(hand_arrays, obj_arrays, probe, n_contact)
+    opt = Annealer(energy, AnnealingConfig())
+    total = 0
+    for holder in (energy, opt):
+        for v in vars(holder).values():
+            if isinstance(v, wp.array) and v.shape and v.shape[0] == probe:
+                total += v.capacity + (v.grad.capacity if v.grad is not None else 0)
+    return total // probe
+
+
+def auto_batch_size(n_total: int, per_grasp: int, device) -> int:
+    """All grasps on the CPU; on CUDA as many as fit in half the free memory (at most 131072)."""
+    if not device.is_cuda:
+        return n_total
+    fit = int(0.5 * device.free_memory // max(per_grasp, 1))
+    return max(1, min(n_total, fit, 131072))
+
+
 def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig(), *, device=None,
                progress: bool = True) -> SynthesisResult:
     """Synthesize ``config.num_grasps`` grasps of ``hand`` on ``obj`` (an :class:`~dgn_warp.objects.ObjectAsset`).
@@ -71,7 +92,9 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     timings["setup"] = time.perf_counter() - t0
 
     n_total = int(config.num_grasps)
-    batch = int(config.batch_size or n_total)
+    per_grasp = memory_per_grasp(hand_arrays, obj_arrays, config.annealing.n_contact)
+    batch = int(config.batch_size or auto_batch_size(n_total, per_grasp, device))
+    timings["bytes_per_grasp"] = float(per_grasp)
     ac = config.annealing
     results = []
     contact_idx, contact_pts = [], []
