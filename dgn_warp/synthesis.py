@@ -95,6 +95,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     per_grasp = memory_per_grasp(hand_arrays, obj_arrays, config.annealing.n_contact)
     batch = int(config.batch_size or auto_batch_size(n_total, per_grasp, device))
     timings["bytes_per_grasp"] = float(per_grasp)
+    timings["batch"] = float(batch)
     ac = config.annealing
     results = []
     contact_idx, contact_pts = [], []

@@ -1,0 +1,99 @@
+"""End to end: object -> synthesized, filtered and Newton-validated grasps, timed per stage.
+
+    python benchmarks/end_to_end.py --device cuda --num 16384 --steps 3000
+    python benchmarks/end_to_end.py --device cpu --num 64 --steps 3000 --objects mug,bottle
+
+Prints one table, one row per object: device; batch size; grasp-steps/s; synthesis s; validation s; validated
+grasps/s (grasps that pass strict validation per second of synthesis + filter + validation); strict success % of
+the filter-passing grasps; peak GPU memory. The cold kernel compile is timed separately (first, before any row),
+so the rows measure warm runs. Validation runs on the filter-passing grasps only, as the pipeline does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--objects", default="mug")
+    ap.add_argument("--num", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--batch-size", type=int, default=None)
+    ap.add_argument("--no-validate", action="store_true")
+    ap.add_argument("--max-validate", type=int, default=None, help="validate at most this many passing grasps")
+    a = ap.parse_args()
+
+    import numpy as np
+    import warp as wp
+
+    wp.config.quiet = True
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.hands import load_hand
+    from dgn_warp.objects import load_object
+    from dgn_warp.synthesis import synthesize
+    from dgn_warp.warmup import compile_kernels
+
+    device = wp.get_device(a.device)
+    t = time.perf_counter()
+    compile_kernels(device)
+    compile_s = time.perf_counter() - t
+    hand = load_hand("shadow", visuals=False)
+    name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
+    print(f"device: {name}   kernel load/compile: {compile_s:.1f} s   grasps: {a.num}   steps: {a.steps}")
+    # warm-up: a tiny run per code path, so compilation and graph capture are not timed below
+    obj0 = load_object(a.objects.split(",")[0])
+    warm = synthesize(hand, obj0, SynthesisConfig(num_grasps=8, annealing=AnnealingConfig(steps=4)), device=device,
+                      progress=False)
+    if not a.no_validate:
+        from dgn_warp.validation import validate_grasps
+
+        t = time.perf_counter()
+        validate_grasps(hand, obj0, warm.grasps.subset(np.arange(2)), device=device, progress=False)
+        print(f"validation warm-up (Newton compile on first use): {time.perf_counter() - t:.1f} s")
+
+    hdr = (f"{'object':>8} {'batch':>7} {'grasp-steps/s':>14} {'synth s':>8} {'filter %':>9} {'valid. s':>9} "
+           f"{'validated/s':>12} {'strict %':>9} {'paper %':>8} {'peak GPU MB':>12} {'B/grasp':>8}")
+    rows = []
+    for name_obj in a.objects.split(","):
+        obj = load_object(name_obj)
+        if device.is_cuda:
+            wp.synchronize_device(device)
+        cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, annealing=AnnealingConfig(steps=a.steps))
+        t0 = time.perf_counter()
+        res = synthesize(hand, obj, cfg, device=device, progress=False)
+        synth_s = time.perf_counter() - t0
+        g = res.grasps
+        passed = np.flatnonzero(g.passed_filter)
+        if a.max_validate is not None:
+            passed = passed[: a.max_validate]
+        val_s = 0.0
+        strict = paper = float("nan")
+        n_valid = 0
+        if not a.no_validate and len(passed):
+            t1 = time.perf_counter()
+            v = validate_grasps(hand, obj, g, device=device, progress=False,
+                                mask=np.isin(np.arange(len(g)), passed))
+            val_s = time.perf_counter() - t1
+            n_valid = int(v.sim_success_strict[passed].sum())
+            strict = 100.0 * n_valid / len(passed)
+            paper = 100.0 * float(v.sim_success[passed].mean())
+        frac = len(passed) / max(len(g), 1)
+        scale = (len(g) * frac) / max(len(passed), 1)  # validated share extrapolates when --max-validate caps it
+        per_s = (n_valid * scale) / (synth_s + val_s * scale) if not a.no_validate else float("nan")
+        peak = wp.get_mempool_used_mem_high(device) / 2**20 if device.is_cuda else float("nan")
+        batch = a.batch_size or (int(res.timings.get("batch", len(g))))
+        rows.append(f"{name_obj:>8} {batch:>7} {len(g) * a.steps / res.timings['optimize']:>14.0f} "
+                    f"{synth_s:>8.1f} {100 * g.passed_filter.mean():>9.1f} {val_s:>9.1f} {per_s:>12.2f} "
+                    f"{strict:>9.1f} {paper:>8.1f} {peak:>12.0f} {int(res.timings['bytes_per_grasp']):>8}")
+    print(hdr)
+    for r in rows:
+        print(r)
+
+
+if __name__ == "__main__":
+    main()
