@@ -34,10 +34,10 @@ def _hand_signed_distance(hand, joints, R0, p0, points):
 
 
 @pytest.mark.parametrize("name", ["bottle", "box"])
-def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name):
+def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device):
     obj = load_object(name, scale=0.1)
     cfg = SynthesisConfig(num_grasps=16, seed=1, annealing=AnnealingConfig(steps=600))
-    result = synthesize(shadow, obj, cfg, device="cpu", progress=False)
+    result = synthesize(shadow, obj, cfg, device=device, progress=False)
     g = result.grasps
     assert len(g) == 16
     kept = np.flatnonzero(g.passed_filter)
