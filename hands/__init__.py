@@ -42,9 +42,18 @@ def _resolve(spec: dict, rel: str, spec_path: str) -> str:
 
 
 def read_spec_kinematics(spec: dict, spec_path: str) -> dict:
+    u = spec.get("urdf")
+    if u is not None:  # {"file": ..., "root_link": ..., "mesh_dir": ..., "mimic_tolerance": ...}; see hands/urdf.py
+        if not isinstance(u, dict) or "file" not in u:
+            raise InputError(spec_path, "hand spec's 'urdf' block needs a 'file'")
+        from .urdf import DEFAULT_MIMIC_TOLERANCE, read_urdf
+
+        return read_urdf(_resolve(spec, u["file"], spec_path), root_link=u.get("root_link"),
+                         mesh_dir=_resolve(spec, u["mesh_dir"], spec_path) if u.get("mesh_dir") else None,
+                         mimic_tolerance=float(u.get("mimic_tolerance", DEFAULT_MIMIC_TOLERANCE)))
     m = spec.get("mjcf")
     if not isinstance(m, dict) or "file" not in m or "root_body" not in m:
-        raise InputError(spec_path, "hand spec needs an 'mjcf' block with 'file' and 'root_body'")
+        raise InputError(spec_path, "hand spec needs an 'mjcf' block with 'file' and 'root_body' (or a 'urdf' block)")
     return read_mjcf(
         _resolve(spec, m["file"], spec_path),
         root_body=m["root_body"],
@@ -140,6 +149,6 @@ def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandMode
         palm_normal=pn / np.linalg.norm(pn),
         palm_center=np.asarray(spec["palm_center"], dtype=np.float64),
         visuals=_load_visuals(kin, path) if visuals else (),
-        source=_resolve(spec, spec["mjcf"]["file"], path),
+        source=_resolve(spec, (spec.get("urdf") or spec["mjcf"])["file"], path),
         couplings=kin["couplings"] if spec.get("use_tendon_couplings", True) else (),
     )
