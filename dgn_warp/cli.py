@@ -1,6 +1,8 @@
 """The ``dgn-warp`` command line.
 
-    dgn-warp synth [--object mug|PATH] [--hand shadow|SPEC.json] [--num N] [--steps K] [--out FILE.usda] ...
+    dgn-warp synth [--object mug|PATH] [--hand shadow|SPEC.json] [--num N] [--steps K] [--out FILE.usda] [--validate]
+    dgn-warp validate STAGE [--device cpu|cuda] [--all]
+    dgn-warp eval STAGE [--sheet FILE.png]
     dgn-warp info
 
 User mistakes (missing or broken files, unknown hands or devices, bad numbers) print one line naming the thing at
@@ -61,7 +63,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=None, help="output stage (.usda, .usdc or .usd); default grasps_<object>.usda")
     s.add_argument("--keep", choices=("all", "passed"), default="all",
                    help="write all grasps (flagged) or only those that pass the filter")
+    s.add_argument("--validate", action="store_true",
+                   help="also validate the filter-passing grasps in Newton and store the results in the stage")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    v = sub.add_parser("validate", help="simulate a stage's grasps in Newton and write the results into it",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    v.add_argument("stage", help="a grasp stage written by dgn-warp synth")
+    v.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    v.add_argument("--hand", default=None, help="hand spec, when the stage's hand is not a built-in one")
+    v.add_argument("--all", action="store_true", help="validate every grasp, not only the filter-passing ones")
+    v.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1")
+    v.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("eval", help="print a stage's quality table and write a contact sheet of its best grasps",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    e.add_argument("stage", help="a grasp stage written by dgn-warp synth")
+    e.add_argument("--sheet", default=None, help="contact-sheet PNG (default: next to the stage, _sheet.png)")
+    e.add_argument("--count", type=_positive_int, default=12, help="grasps on the contact sheet")
+    e.add_argument("--hand", default=None, help="hand spec, when the stage's hand is not a built-in one")
+    e.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1")
 
     sub.add_parser("info", help="list built-in hands, objects and devices")
     return ap
@@ -113,6 +134,11 @@ def cmd_synth(a) -> int:
     t_compile = time.perf_counter() - t
     result = synthesize(hand, obj, cfg, device=device, progress=not a.quiet)
     g = result.grasps
+    t_validate = None
+    if a.validate:
+        t = time.perf_counter()
+        g = _validate_and_score(hand, obj, g, g.passed_filter, device, progress=not a.quiet)
+        t_validate = time.perf_counter() - t
     t = time.perf_counter()
     path = write_grasp_stage(out, g, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
                              object_scale=obj.scale, object_source=obj.source, keep=a.keep)
@@ -129,11 +155,94 @@ def cmd_synth(a) -> int:
         (f"mean E_fc ({which})", f"{float(np.mean(g.terms['E_fc'][sel])):.4f}"),
         (f"mean contact distance ({which})", f"{1000 * float(np.mean(g.contact_distance_max[sel])):.2f} mm (max over contacts)"),
         (f"max penetration ({which})", f"{1000 * float(np.max(g.max_penetration[sel])):.2f} mm"),
+        *([] if t_validate is None else [
+            ("validated (strict / paper)", f"{int(g.sim_success_strict[passed].sum())} / "
+                                           f"{int(g.sim_success[passed].sum())} of {n_pass} kept"),
+            ("time: validate", f"{t_validate:.1f} s ({t_validate / max(n_pass, 1):.2f} s per grasp)"),
+        ]),
         ("time: load / compile", f"{t_load:.1f} s / {t_compile:.1f} s"),
         ("time: optimize / evaluate / write", f"{result.timings['optimize']:.1f} s / {result.timings['evaluate']:.1f} s / {t_write:.1f} s"),
         ("stage", f"{path}" + (" (passed grasps only)" if a.keep == "passed" else "")),
     ]
     print(_fmt_table(rows))
+    return 0
+
+
+def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
+    """Newton validation and Q1 for the grasps in ``mask``; returns the updated GraspSet."""
+    import numpy as np
+
+    from dgn_warp.contacts import grasp_q1
+    from dgn_warp.validation import validate_grasps
+
+    out = validate_grasps(hand, obj, grasps, device=device, progress=progress, mask=mask)
+    idx = np.flatnonzero(mask)
+    if len(idx):
+        out.q1[idx] = grasp_q1(hand, out.subset(idx), obj.trimesh, mu=mu)
+    return out
+
+
+def _stage_inputs(stage: str, hand_arg: str | None):
+    from dgn_warp.hands import load_hand
+    from dgn_warp.objects import object_from_arrays
+    from dgn_warp.stages import read_grasp_stage
+
+    grasps, info = read_grasp_stage(stage)
+    hand = load_hand(hand_arg or grasps.hand)
+    if tuple(hand.joint_names) != tuple(grasps.joint_names):
+        raise InputError(stage, f"its joint names do not match hand '{hand.name}' (pass --hand)")
+    obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
+                             source=info["object_source"])
+    return grasps, hand, obj
+
+
+def cmd_validate(a) -> int:
+    import numpy as np
+
+    from dgn_warp.devices import resolve_device
+    from dgn_warp.stages import write_validation
+
+    device = resolve_device(a.device)
+    grasps, hand, obj = _stage_inputs(a.stage, a.hand)
+    mask = np.ones(len(grasps), bool) if a.all else grasps.passed_filter.copy()
+    t = time.perf_counter()
+    out = _validate_and_score(hand, obj, grasps, mask, device, progress=not a.quiet, mu=a.mu)
+    dt = time.perf_counter() - t
+    write_validation(a.stage, out)
+    n = int(mask.sum())
+    rows = [
+        ("validated", f"{n} of {len(grasps)} grasps" + ("" if a.all else " (those that passed the filter)")),
+        ("paper criterion", f"{int(out.sim_success[mask].sum())} ({100.0 * out.sim_success[mask].mean() if n else 0:.1f}%)"),
+        ("strict criterion", f"{int(out.sim_success_strict[mask].sum())} ({100.0 * out.sim_success_strict[mask].mean() if n else 0:.1f}%)"),
+        ("time", f"{dt:.1f} s ({dt / max(n, 1):.2f} s per grasp)"),
+        ("stage", a.stage),
+    ]
+    print(_fmt_table(rows))
+    return 0
+
+
+def cmd_eval(a) -> int:
+    import numpy as np
+
+    from dgn_warp.contacts import grasp_q1
+    from dgn_warp.metrics import format_table, quality_table
+    from dgn_warp.render import render_contact_sheet
+
+    grasps, hand, obj = _stage_inputs(a.stage, a.hand)
+    # Q1 where validation has not stored it, for the grasps the table reports on (passed or validated)
+    want = np.flatnonzero((grasps.passed_filter | np.isfinite(grasps.object_displacement)) & ~np.isfinite(grasps.q1))
+    if len(want):
+        grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=a.mu)
+    print(format_table(quality_table(grasps, hand)))
+    # best first: strict success, then paper success, then passing the filter, then Q1, then low energy
+    q1 = np.nan_to_num(grasps.q1, nan=-1.0)
+    order = np.lexsort((grasps.energy, -q1, ~grasps.passed_filter, ~grasps.sim_success, ~grasps.sim_success_strict))
+    sheet = a.sheet or os.path.splitext(a.stage)[0] + "_sheet.png"
+    if not sheet.lower().endswith(".png"):
+        raise InputError(sheet, "the contact sheet must be a .png file")
+    path = render_contact_sheet(sheet, hand, grasps, obj.vertices, obj.faces, indices=order[: a.count],
+                                title=f"{hand.name} / {obj.name}: best {min(a.count, len(grasps))} grasps")
+    print(f"contact sheet: {path}")
     return 0
 
 
@@ -156,7 +265,8 @@ def main(argv=None) -> int:
 
     wp.config.quiet = True  # compile times are reported in our own summary
     try:
-        return {"synth": cmd_synth, "info": cmd_info}[args.command](args)
+        commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "info": cmd_info}
+        return commands[args.command](args)
     except InputError as e:
         print(f"dgn-warp: error: {e}", file=sys.stderr)
         return 2

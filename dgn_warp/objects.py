@@ -141,6 +141,22 @@ def load_object(source: str, *, scale: float = 0.1, make_watertight: bool = True
     )
 
 
+def object_from_arrays(vertices: np.ndarray, faces: np.ndarray, *, scale: float, source: str) -> ObjectAsset:
+    """An ObjectAsset for a mesh that is already normalized and scaled, e.g. the object read back from a stage."""
+    vertices = np.array(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int32)
+    if len(faces) == 0 or not np.all(np.isfinite(vertices)):
+        raise InputError(source, "object mesh is empty or has non-finite vertices")
+    import trimesh
+
+    watertight = bool(trimesh.Trimesh(vertices, faces, process=False).is_watertight)
+    vertices.setflags(write=False)
+    faces.setflags(write=False)
+    return ObjectAsset(name=os.path.basename(source) or source, source=source, vertices=vertices, faces=faces,
+                       scale=float(scale), was_watertight=watertight,
+                       content_hash=_content_hash(vertices, faces, float(scale)))
+
+
 def _check_scale(scale) -> float:
     try:
         value = float(scale)
