@@ -1,0 +1,66 @@
+"""The roofline floor of one grasp-step: floating-point operations and bytes, counted per kernel.
+
+    python benchmarks/floor.py --measured 2.1e6 --peak-tflops 67 --bandwidth-tbs 3.35   # an H100 SXM
+
+Counts are analytic, from the hand description and the problem sizes (2000 object points, the hand's primitives,
+spheres and sphere pairs), with the fraction of (point, primitive) pairs that pass the bounding-sphere test taken
+as a parameter (measure it with --near-fraction; 0.15 is typical once hands reach the object). Mesh BVH queries are
+counted as a fixed cost per query (node visits x flops per visit), which makes them a lower bound. The floor is
+max(flops / peak, bytes / bandwidth); the ratio is measured time over floor.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def counts(hand, points: int = 2000, near_fraction: float = 0.15, n_contact: int = 4, bvh_visits: int = 24):
+    G = len(hand.geom_names)
+    S = len(hand.sphere_radius)
+    P2 = len(hand.sphere_pairs)
+    L = hand.num_links
+    J = hand.num_joints
+    D = 9 + J
+    per = {}
+    # forward kinematics: per link ~4 chain steps of (3x3 @ 3x3 = 45, Rodrigues ~40, mat-vec 15); backward ~2x
+    per["forward_kinematics"] = (L * 4 * 100 * 3, L * (9 + 3) * 4 * 3)
+    per["geom_frames+points"] = ((G * 60 + S * 18) * 3, (G + S) * 12 * 4 * 3)
+    # reverse penetration, fused: bound test (9 flops) for every (point, primitive); near pairs add transform (15),
+    # distance (~15) and gradient accumulation (~30)
+    per["reverse_penetration"] = (G * points * 9 + G * points * near_fraction * 60, G * (48 + 48))
+    # sphere penetration: one bounded BVH closest-point query (visits x ~20 flops) + gradient
+    per["sphere_penetration"] = (S * (bvh_visits * 20 + 30), S * (12 + 12 + 4))
+    per["contact_terms"] = (n_contact * (bvh_visits * 20 + 60) * 3, n_contact * 40 * 3)
+    per["self_penetration"] = (P2 * 12 * 3, S * 12 * 3)  # pair indices are shared by all grasps (cached)
+    per["joints+sum+optimizer"] = (J * 8 + D * 12, D * 4 * 8)
+    return per
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--measured", type=float, default=None, help="measured grasp-steps per second")
+    ap.add_argument("--peak-tflops", type=float, default=67.0, help="FP32 peak (H100 SXM: 67)")
+    ap.add_argument("--bandwidth-tbs", type=float, default=3.35, help="memory bandwidth (H100 SXM: 3.35)")
+    ap.add_argument("--near-fraction", type=float, default=0.15)
+    a = ap.parse_args()
+    from dgn_warp.hands import load_hand
+
+    per = counts(load_hand("shadow", visuals=False), near_fraction=a.near_fraction)
+    flops = sum(f for f, _ in per.values())
+    nbytes = sum(b for _, b in per.values())
+    print(f"{'kernel':<24} {'flop':>10} {'bytes':>8}")
+    for k, (f, b) in per.items():
+        print(f"{k:<24} {f:>10.0f} {b:>8.0f}")
+    print(f"{'total':<24} {flops:>10.0f} {nbytes:>8.0f}")
+    t_c = flops / (a.peak_tflops * 1e12)
+    t_m = nbytes / (a.bandwidth_tbs * 1e12)
+    floor = max(t_c, t_m)
+    print(f"floor: {floor * 1e9:.1f} ns per grasp-step ({'compute' if t_c >= t_m else 'memory'} bound), "
+          f"i.e. {1 / floor:.3g} grasp-steps/s")
+    if a.measured:
+        print(f"measured: {a.measured:.3g} grasp-steps/s = {1e9 / a.measured:.1f} ns; "
+              f"measured / floor = {1 / a.measured / floor:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
