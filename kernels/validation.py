@@ -66,3 +66,15 @@ def object_motion(
         a = wp.inf
     displacement[w] = d
     rotation[w] = a
+
+
+@wp.kernel
+def lerp_targets(
+    start: wp.array[float],  # (C,) joint targets at the start of the ramp (the grasp's joint angles)
+    end: wp.array[float],  # (C,) the pre-squeezed targets
+    alpha: float,  # 0 at the start, 1 at the end of the ramp
+    target: wp.array[float],  # out (C,) Control.joint_target_q
+):
+    """The pre-squeeze, ramped in over the first steps so the fingers close quasi-statically."""
+    i = wp.tid()
+    target[i] = start[i] + (end[i] - start[i]) * alpha

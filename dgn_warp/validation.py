@@ -1,0 +1,491 @@
+"""Physics validation of grasps in Newton: the reference protocol (pre-squeeze, gravity along the 6 axis directions,
+100 steps) plus a strict displacement criterion.
+
+Protocol, per grasp (see ``../shared/docs/method.md``):
+
+1. **Penetration.** The deepest point of the object's surface samples inside the hand (and hand spheres in the
+   object), from :func:`dgn_warp.evaluation.penetration_depth`. Above ``max_penetration`` (1 mm) the grasp fails
+   both criteria; by default it is then not simulated at all (``simulate_penetrating``), so its displacement and
+   rotation stay NaN.
+2. **Pre-squeeze.** For every link whose collision surface (samples ``sample_spacing`` apart) comes within
+   ``contact_threshold`` (1 mm) of the object, its closest sample is pushed ``squeeze_depth`` (1 mm) further into
+   the object along the object's outward normal there, by one least-squares Jacobian step on the joints (analytic
+   point Jacobian of the numpy FK, all contacting links solved together, minimum-norm, clipped to the joint
+   limits). The result is the PD target. The simulation starts from the grasp's own joint angles (clipped to the
+   limits); the hand's tendon couplings are not enforced (every joint has its own drive).
+3. **Simulation.** One Newton world per (grasp, gravity direction), built from the :class:`HandModel` (not the
+   MJCF): the palm welded in place, one body per link, revolute joints with the model's axes and limits, capsule /
+   box / sphere colliders, PD position drives (``kp``, ``kd``, torque limit ``effort_limit``); the object a free
+   rigid body made of its CoACD convex parts. First ``settle_steps`` (10) gravity-free steps in which the targets
+   ramp from the grasp to the pre-squeeze over the first half (the hand closes quasi-statically: without it a
+   just-touching grasp free-falls for the ~50 ms the drives need to build grip, and a step target knocks the light
+   object about). Then gravity ``gravity`` (9.8 m/s²) along +x, -x, +y, -y, +z, -z of the object (= grasp world)
+   frame, for ``steps`` (100) steps of ``dt`` (1/60 s), each of ``substeps`` (2) solver substeps. The worlds
+   themselves have no gravity: the hand never feels any, and the object's weight is an external force at its centre
+   of mass (see :mod:`dgn_warp.validation_scene`: every world is laid out in the palm frame, so one model serves
+   every grasp and direction and the same code runs on every solver, one world or many).
+4. **Criteria.** ``sim_success`` (the paper's): in all 6 runs the object still touches the hand at the end (some
+   hand collision-surface sample within ``touch_distance``, 2 mm, of the object mesh, signed: penetrating counts).
+   ``sim_success_strict``: in all 6 the object's centre of mass moved less than ``max_displacement`` (2 cm) and it
+   turned less than ``max_rotation_deg`` (15°) relative to the palm, measured from the initial grasp (the settle
+   phase included). Both also require penetration ``<= max_penetration``. The worst of the 6 displacements [m] and
+   rotations [deg] are recorded.
+
+Solvers (:class:`ValidationSolver`). ``MUJOCO_CPU`` runs MuJoCo's C library through Newton's ``SolverMuJoCo``
+(``use_mujoco_cpu=True``), one world at a time. ``MUJOCO_WARP`` (mujoco_warp) and ``XPBD`` put many worlds in one
+model and step them all per launch. Measured on the 2-core development CPU (1 grasp = 6 worlds x 110 steps x 2
+substeps; warm kernel cache; seconds per validated grasp): ``MUJOCO_CPU`` 0.6 s at any batch size;
+``MUJOCO_WARP`` 0.87 s at 24 worlds, 0.58 s at 48, 0.41 s at 96, 0.34 s at 192, 0.29 s at 384 (its kernels take
+~40 s to compile once on a cold cache); ``XPBD`` 0.84 s at 48 worlds with 8 substeps, and it does not hold grasps
+with these drives (every object fell). Both MuJoCo backends give the same outcomes. ``AUTO`` therefore takes
+``MUJOCO_WARP`` on CUDA and on a CPU from ``auto_cpu_batch_threshold`` (16) grasps on, ``MUJOCO_CPU`` below.
+
+Physical parameters and why:
+
+- ``kp`` = 1000 N·m/rad as the reference. The PD spring is far stiffer than a substep can integrate explicitly;
+  MuJoCo's ``implicitfast`` integrator treats the damping implicitly, which keeps it stable when ``kd`` ≳ ``kp`` ·
+  substep / 2; ``kd`` = 20 N·m·s/rad (time constant kd/kp = 20 ms). ``effort_limit`` = 1 N·m, the order of the
+  Shadow Hand MJCF's actuator force ranges (0.7-2.4 N·m): unlimited, a 1 mm squeeze at kp = 1000 means ~15 N·m
+  on a 5 g phalanx and the object is shot away. ``armature`` = 0.01 kg·m² (10x the MJCF's): with the MJCF's value the
+  light fingers chatter against the light object at 1/120 s substeps and the outcome of the squeeze becomes
+  chaotic (scatter of 3-20° in the object's rotation between neighbouring settings); at 0.01 it settles the same
+  way for every solver setting tried.
+- ``friction`` = 3.0, the reference's value, on hand and object shapes (MuJoCo takes the larger of a pair). High
+  for real materials, but what the reference's success rates were measured with; lower it for a stricter test.
+  MuJoCo's elliptic cone with ``mujoco_impratio`` = 10 (the pyramidal cone lets a held object creep).
+- ``density`` = 500 kg/m³ (the reference); the object's mass and inertia come from its convex parts.
+- ``contact_gap`` = 5 mm: contacts are detected within 5 mm but produce no force before touching. Newton's default
+  0.1 m is far too large for hand-sized objects. ``contact_time_constant`` = 0.02 s, MuJoCo's default solref.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import logging
+import math
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.grasps import GraspSet
+from dgn_warp.hands import HandModel
+from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, quat_to_matrix
+from dgn_warp.validation_scene import (SceneParams, build_model, hand_surface_samples, presqueeze_targets)
+
+log = logging.getLogger(__name__)
+
+# The 6 gravity directions, in the object (grasp world) frame, in this order.
+GRAVITY_DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
+
+
+class ValidationSolver(enum.Enum):
+    """The Newton solver that runs the validation worlds."""
+
+    AUTO = "auto"  # MUJOCO_WARP on CUDA and for big CPU batches, else MUJOCO_CPU (see resolve_solver)
+    MUJOCO_CPU = "mujoco_cpu"  # MuJoCo C library, one world at a time (fastest on a CPU for few grasps)
+    MUJOCO_WARP = "mujoco_warp"  # mujoco_warp, many worlds per launch
+    XPBD = "xpbd"  # Newton's XPBD with Newton's collision pipeline, many worlds per launch
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ValidationConfig:
+    """Validation settings. Defaults follow the reference protocol (see the module docstring).
+
+    Units: lengths [m], times [s], angles [deg] unless named ``_rad``, densities [kg/m³].
+    """
+
+    steps: int = 100  # simulation steps per gravity direction
+    dt: float = 1.0 / 60.0  # [s] step length
+    substeps: int = 2  # solver substeps per step (the reference: 2); XPBD wants more (~8)
+    gravity: float = 9.8  # [m/s²] magnitude, applied along each of the 6 axis directions in turn
+    kp: float = 1000.0  # [N m/rad] joint PD stiffness
+    kd: float = 20.0  # [N m s/rad] joint PD damping (see the module docstring for the stability bound)
+    armature: float = 1.0e-2  # [kg m²] joint armature (reflected rotor inertia); see the module docstring
+    effort_limit: float = 1.0  # [N m] joint drive torque limit (the Shadow Hand MJCF: 0.7-2.4 N m)
+    contact_time_constant: float = 0.02  # [s] MuJoCo contact solref time constant (damping ratio 1)
+    density: float = 500.0  # [kg/m³] object density
+    hand_density: float = 1000.0  # [kg/m³] density of the hand's collision primitives (finger link masses)
+    friction: float = 3.0  # Coulomb friction coefficient of hand and object shapes
+    contact_gap: float = 0.005  # [m] contact detection distance (no force before touching)
+    squeeze_depth: float = 0.001  # [m] pre-squeeze: how far contacting links are pushed into the object
+    settle_steps: int = 10  # gravity-free steps before the test: the targets ramp to the squeeze over the first half
+    contact_threshold: float = 0.001  # [m] pre-squeeze: a link within this distance of the object is contacting
+    touch_distance: float = 0.002  # [m] end-of-run contact check: the object still touches the hand
+    max_displacement: float = 0.02  # [m] strict criterion: centre-of-mass travel relative to the palm
+    max_rotation_deg: float = 15.0  # [deg] strict criterion: rotation relative to the palm
+    max_penetration: float = 0.001  # [m] both criteria: max penetration depth
+    simulate_penetrating: bool = False  # also simulate grasps that already fail the penetration test
+    surface_points: int = 2000  # object surface samples for the penetration depth (the reference: 2000)
+    sample_spacing: float = 0.003  # [m] spacing of the hand collision-surface samples (pre-squeeze, contact check)
+    coacd_threshold: float = 0.08  # CoACD concavity threshold of the object's collision parts
+    coacd_max_parts: int = 16  # at most this many convex parts
+    solver: ValidationSolver = ValidationSolver.AUTO
+    worlds_per_batch: int | None = None  # most worlds per model (many-world solvers); None: 6 * 256 CUDA, 6 * 64 CPU
+    auto_cpu_batch_threshold: int = 16  # AUTO on a CPU: MUJOCO_WARP from this many simulated grasps, else MUJOCO_CPU
+    mujoco_cone: str = "elliptic"  # MuJoCo friction cone: "elliptic" or "pyramidal"
+    mujoco_impratio: float = 10.0  # MuJoCo frictional-to-normal impedance ratio (>1: stiffer, less slip)
+    mujoco_iterations: int = 50  # MuJoCo solver iterations per substep
+    xpbd_iterations: int = 8  # XPBD iterations per substep
+
+    def __post_init__(self):
+        if isinstance(self.settle_steps, bool) or int(self.settle_steps) != self.settle_steps or self.settle_steps < 0:
+            raise ValueError(f"ValidationConfig.settle_steps must be a non-negative integer, got {self.settle_steps!r}")
+        for name in ("steps", "substeps", "surface_points", "coacd_max_parts", "mujoco_iterations", "xpbd_iterations",
+                     "auto_cpu_batch_threshold"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ValueError(f"ValidationConfig.{name} must be a positive integer, got {v!r}")
+        for name in ("dt", "kp", "kd", "density", "effort_limit", "contact_time_constant", "hand_density",
+                     "sample_spacing", "max_displacement", "max_rotation_deg", "touch_distance", "mujoco_impratio"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"ValidationConfig.{name} must be positive, got {v!r}")
+        for name in ("gravity", "armature", "friction", "contact_gap", "squeeze_depth", "contact_threshold",
+                     "max_penetration"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ValidationConfig.{name} must be non-negative, got {v!r}")
+        if not isinstance(self.solver, ValidationSolver):
+            object.__setattr__(self, "solver", ValidationSolver(self.solver))
+        if self.worlds_per_batch is not None and (int(self.worlds_per_batch) != self.worlds_per_batch
+                                                  or self.worlds_per_batch < 1):
+            raise ValueError(f"ValidationConfig.worlds_per_batch must be a positive integer or None, "
+                             f"got {self.worlds_per_batch!r}")
+        if self.mujoco_cone not in ("elliptic", "pyramidal"):
+            raise ValueError(f"ValidationConfig.mujoco_cone must be 'elliptic' or 'pyramidal', got {self.mujoco_cone!r}")
+
+    def scene_params(self) -> SceneParams:
+        kd = 2.0 / self.contact_time_constant  # Newton's (ke, kd) -> MuJoCo solref (2 / kd, kd / 2 / sqrt(ke))
+        return SceneParams(kp=self.kp, kd=self.kd, armature=self.armature, effort_limit=self.effort_limit,
+                           hand_density=self.hand_density, min_link_mass=0.01, object_density=self.density,
+                           friction=self.friction, contact_gap=self.contact_gap, contact_ke=(kd / 2.0) ** 2,
+                           contact_kd=kd)
+
+
+def resolve_solver(config: ValidationConfig, device, num_grasps: int) -> tuple[ValidationSolver, int]:
+    """The solver and the number of worlds per model for simulating ``num_grasps`` grasps on ``device``.
+
+    ``AUTO``: ``MUJOCO_WARP`` on CUDA; on a CPU ``MUJOCO_WARP`` from ``auto_cpu_batch_threshold`` grasps on (many
+    worlds per launch amortize the launch overhead: 0.29 s/grasp at 384 worlds against 0.6 s/grasp for MuJoCo C on
+    the 2-core development machine) and ``MUJOCO_CPU`` below (small batches of MuJoCo Warp are slower than MuJoCo C,
+    and its kernels cost ~40 s to compile once on a cold cache). A many-world model holds ``6 * min(num_grasps,
+    worlds_per_batch // 6)`` worlds: never more than the call needs.
+    """
+    device = wp.get_device(device)
+    kind = config.solver
+    if kind is ValidationSolver.AUTO:
+        many = device.is_cuda or num_grasps >= config.auto_cpu_batch_threshold
+        kind = ValidationSolver.MUJOCO_WARP if many else ValidationSolver.MUJOCO_CPU
+    if kind is ValidationSolver.MUJOCO_CPU:
+        return kind, 1
+    most = config.worlds_per_batch if config.worlds_per_batch is not None else 6 * (256 if device.is_cuda else 64)
+    return kind, max(6 * min(max(num_grasps, 1), max(int(most) // 6, 1)), 1)
+
+
+# ------------------------------------------------------------------------------------------------ public API
+
+
+def validate_grasps(hand: HandModel, obj, grasps: GraspSet, *, config: ValidationConfig = ValidationConfig(),
+                    device=None, progress: bool = True, mask=None, object_parts=None,
+                    surface_points: np.ndarray | None = None) -> GraspSet:
+    """Simulate each grasp under gravity along the 6 axis directions and fill its validation fields.
+
+    Args:
+        hand: the hand the grasps are for.
+        obj: a :class:`dgn_warp.objects.ObjectAsset` (``vertices``, ``faces`` in metres, object frame = grasp world
+            frame). Its collision parts come from :func:`dgn_warp.objects.convex_decomposition` unless
+            ``object_parts`` is given.
+        grasps: N grasps; not modified.
+        config: see :class:`ValidationConfig`.
+        device: Warp device for the penetration query and many-world solvers (default: Warp's default device).
+        progress: show a tqdm bar over grasps.
+        mask: (N,) bool, which grasps to validate (default all). The others keep False / NaN.
+        object_parts: optional list of (vertices (K, 3), faces (M, 3)) convex parts to use as colliders.
+        surface_points: optional (P, 3) object surface samples for the penetration depth (default:
+            ``config.surface_points`` farthest-point samples).
+
+    Returns:
+        A copy of ``grasps`` with ``sim_success``, ``sim_success_strict``, ``object_displacement`` [m, worst of 6],
+        ``object_rotation`` [deg, worst of 6] and ``max_penetration`` [m] filled for the validated grasps. A grasp
+        with non-finite pose arrays simply fails (NaN metrics).
+    """
+    device = wp.get_device(device)
+    out = grasps.subset(np.arange(len(grasps)))  # a deep-enough copy: every array is re-indexed
+    n = len(grasps)
+    if n == 0:
+        return out
+    sel = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(n).copy()
+    for name in ("sim_success", "sim_success_strict"):
+        getattr(out, name)[sel] = False
+    for name in ("object_displacement", "object_rotation", "max_penetration"):
+        getattr(out, name)[sel] = np.nan
+
+    pos = np.asarray(grasps.root_position, dtype=np.float64)
+    quat = np.asarray(grasps.root_orientation, dtype=np.float64)
+    joints = np.asarray(grasps.joint_positions, dtype=np.float64)
+    qnorm = np.linalg.norm(quat, axis=1)
+    finite = (np.isfinite(pos).all(1) & np.isfinite(quat).all(1) & np.isfinite(joints).all(1)
+              & np.isfinite(qnorm) & (qnorm > 1e-6))
+    todo = np.flatnonzero(sel & finite)
+    if len(todo) == 0:
+        return out
+
+    vertices = np.asarray(obj.vertices, dtype=np.float64)
+    faces = np.asarray(obj.faces, dtype=np.int32)
+    if surface_points is None:
+        surface_points = _surface_points(obj, config.surface_points)
+    if object_parts is None:
+        object_parts = _object_parts(obj, config)
+
+    # 1. penetration
+    clean = grasps.subset(todo)
+    clean.root_orientation = (quat[todo] / qnorm[todo, None]).astype(np.float32)
+    clean.joint_positions = np.clip(joints[todo], hand.joint_lower, hand.joint_upper).astype(np.float32)
+    from dgn_warp.evaluation import penetration_depth
+    pen = np.asarray(penetration_depth(hand, clean, vertices, faces, surface_points, device=device), np.float64)
+    out.max_penetration[todo] = pen
+    sim = np.ones(len(todo), dtype=bool) if config.simulate_penetrating else ~(pen > config.max_penetration)
+
+    # 2.-3. simulate
+    R_root = quat_to_matrix(np.concatenate([clean.root_orientation[:, 1:], clean.root_orientation[:, :1]], 1))
+    idx = np.flatnonzero(sim)
+    if len(idx) == 0:
+        return out
+    kind, worlds = resolve_solver(config, device, len(idx))
+    runner = _Runner(hand, vertices, faces, object_parts, config, device, kind=kind, world_count=worlds)
+    bar = _progress(len(idx), progress)
+    try:
+        for chunk in runner.chunks(idx):
+            res = runner.run(R_root[chunk], pos[todo][chunk], clean.joint_positions[chunk].astype(np.float64))
+            g = todo[chunk]
+            out.object_displacement[g] = res.displacement.max(1)
+            out.object_rotation[g] = res.rotation.max(1)
+            touching = (res.distance <= config.touch_distance).all(1)
+            steady = ((res.displacement < config.max_displacement)
+                      & (res.rotation < config.max_rotation_deg)).all(1)
+            ok_pen = ~(pen[chunk] > config.max_penetration)
+            out.sim_success[g] = touching & ok_pen
+            out.sim_success_strict[g] = steady & ok_pen
+            bar.update(len(chunk))
+    finally:
+        bar.close()
+    return out
+
+
+@dataclasses.dataclass
+class RunResult:
+    """Per grasp (G) and gravity direction (6)."""
+
+    displacement: np.ndarray  # (G, 6) [m]
+    rotation: np.ndarray  # (G, 6) [deg]
+    distance: np.ndarray  # (G, 6) [m] smallest hand-object distance at the end
+    targets: np.ndarray  # (G, J) [rad] the pre-squeezed PD targets
+
+
+# ------------------------------------------------------------------------------------------------ internals
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="validate", unit="grasp", disable=not enabled, dynamic_ncols=True, leave=True)
+
+
+def _surface_points(obj, n: int) -> np.ndarray:
+    try:
+        from dgn_warp.objects import sample_surface_points
+        return sample_surface_points(obj, n, seed=0)
+    except (ImportError, TypeError, AttributeError):
+        import trimesh
+        mesh = trimesh.Trimesh(np.asarray(obj.vertices), np.asarray(obj.faces), process=False)
+        return np.asarray(trimesh.sample.sample_surface_even(mesh, n, seed=0)[0], np.float32)
+
+
+def _object_parts(obj, config: ValidationConfig):
+    try:
+        from dgn_warp.objects import convex_decomposition
+    except ImportError:  # no object layer: the convex hull as the single collider
+        import trimesh
+        hull = trimesh.Trimesh(np.asarray(obj.vertices), np.asarray(obj.faces), process=False).convex_hull
+        return [(np.asarray(hull.vertices), np.asarray(hull.faces))]
+    return convex_decomposition(obj, threshold=config.coacd_threshold, max_parts=config.coacd_max_parts)
+
+
+class _Runner:
+    """A Newton model of ``W`` identical worlds with its solver, reused for every batch of (grasp, direction)."""
+
+    def __init__(self, hand: HandModel, vertices, faces, parts, config: ValidationConfig, device, *,
+                 kind: ValidationSolver, world_count: int):
+        import newton
+
+        self.hand, self.config, self.device = hand, config, wp.get_device(device)
+        device = self.device
+        self.kind, self.world_count = kind, (1 if kind is ValidationSolver.MUJOCO_CPU else int(world_count))
+        # hand surface samples: pre-squeeze and the end-of-run contact check
+        self.s_link, self.s_point, _ = hand_surface_samples(hand, config.sample_spacing)
+        self.obj_points = wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=device)
+        self.obj_indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
+        self.mesh = wp.Mesh(points=self.obj_points, indices=self.obj_indices, support_winding_number=True)
+        self.obj_radius = float(np.linalg.norm(vertices, axis=1).max())
+        import trimesh  # sign test of the object distance: face normals when closed, else the winding number
+        self.winding = int(not trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False).is_watertight)
+
+        model, layout = build_model(hand, parts, config.scene_params(), self.world_count, device=device)
+        self.model, self.layout = model, layout
+        W = self.world_count
+        self.sample_body = wp.array(layout.hand_link_body[self.s_link].astype(np.int32), dtype=int, device=device)
+        self.sample_point = wp.array(self.s_point.astype(np.float32), dtype=wp.vec3, device=device)
+        self.com = wp.vec3(*model.body_com.numpy()[layout.object_body].tolist())
+        self.state_0, self.state_1 = model.state(), model.state()
+        self.control = model.control()
+        self.contacts = None
+        self.pipeline = None
+        if self.kind in (ValidationSolver.MUJOCO_CPU, ValidationSolver.MUJOCO_WARP):
+            cpu = self.kind is ValidationSolver.MUJOCO_CPU
+            self.solver = newton.solvers.SolverMuJoCo(
+                model, use_mujoco_cpu=cpu, solver="newton", integrator="implicitfast", cone=config.mujoco_cone,
+                impratio=config.mujoco_impratio, iterations=config.mujoco_iterations, ls_iterations=20,
+                nconmax=None if cpu else 128, njmax=None if cpu else 600, kinematic_switchable_roots=False)
+        else:
+            self.solver = newton.solvers.SolverXPBD(model, iterations=config.xpbd_iterations)
+            self.pipeline = newton.CollisionPipeline(model)
+            self.contacts = self.pipeline.contacts()
+        self.q_template = model.joint_q.numpy().reshape(W, -1).copy()
+        self.target_template = model.joint_target_q.numpy().reshape(W, -1).copy()
+        self.force = wp.zeros(W, dtype=wp.vec3, device=device)
+        self.target_start = wp.zeros(model.joint_coord_count, dtype=float, device=device)
+        self.target_end = wp.zeros(model.joint_coord_count, dtype=float, device=device)
+        self.initial_q = wp.zeros(W, dtype=wp.transform, device=device)
+        self.displacement = wp.zeros(W, dtype=float, device=device)
+        self.rotation = wp.zeros(W, dtype=float, device=device)
+        self.distance = wp.zeros(W, dtype=float, device=device)
+
+    def chunks(self, idx: np.ndarray):
+        """Grasp index chunks that fill one batch of worlds (6 directions per grasp)."""
+        per = max(self.world_count // 6, 1)
+        for s in range(0, len(idx), per):
+            yield np.arange(s, min(s + per, len(idx)))
+
+    # -- per-grasp host work
+
+    def presqueeze(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """(G, J) PD targets (see the module docstring, step 2)."""
+        from dgn_warp.kernels.object_sdf import object_sdf_points
+
+        hand, G, P = self.hand, len(joints), len(self.s_link)
+        pts_palm = np.empty((G, P, 3))
+        for g in range(G):
+            R, p = link_transforms(hand, joints[g])
+            pts_palm[g] = np.einsum("pij,pj->pi", R[self.s_link], self.s_point) + p[self.s_link]
+        pts_obj = np.einsum("gij,gpj->gpi", R_root, pts_palm) + t_root[:, None, :]
+        q = wp.array(pts_obj.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=self.device)
+        dist = wp.zeros(G * P, dtype=float, device=self.device)
+        nrm = wp.zeros(G * P, dtype=wp.vec3, device=self.device)
+        far = self.config.contact_threshold + 0.01
+        wp.launch(object_sdf_points, dim=G * P, inputs=[self.mesh.id, q, far, self.winding], outputs=[dist, nrm],
+                  device=self.device)
+        dist = dist.numpy().reshape(G, P)
+        nrm = nrm.numpy().reshape(G, P, 3)
+        targets = np.empty_like(joints)
+        for g in range(G):
+            links, points, normals = [], [], []
+            for link in np.unique(self.s_link):
+                sel = np.flatnonzero(self.s_link == link)
+                k = sel[np.argmin(dist[g, sel])]
+                if dist[g, k] <= self.config.contact_threshold:
+                    links.append(link)
+                    points.append(self.s_point[k])
+                    normals.append(R_root[g].T @ nrm[g, k])  # object frame -> palm frame
+            targets[g] = presqueeze_targets(hand, joints[g], np.array(links, dtype=np.int32), np.array(points),
+                                            np.array(normals), self.config.squeeze_depth)
+        return targets
+
+    def run(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray) -> RunResult:
+        """Simulate G grasps (palm rotation (G, 3, 3) and position (G, 3) in the object frame, joints (G, J))."""
+        G = len(joints)
+        targets = self.presqueeze(R_root, t_root, joints)
+        # world layout: the object at the inverse root pose, gravity in the palm frame
+        R_obj = np.transpose(R_root, (0, 2, 1))
+        p_obj = -np.einsum("gij,gj->gi", R_obj, t_root)
+        quat_obj = matrix_to_quat(R_obj)  # xyzw
+        grav = self.config.gravity * np.einsum("gji,dj->gdi", R_root, GRAVITY_DIRECTIONS)  # R_root^T g_d
+        pairs = [(g, d) for g in range(G) for d in range(6)]
+        disp = np.full((G, 6), np.inf)
+        rot = np.full((G, 6), np.inf)
+        dist = np.full((G, 6), np.inf)
+        W = self.world_count
+        for s in range(0, len(pairs), W):
+            batch = pairs[s:s + W]
+            fill = batch + [batch[-1]] * (W - len(batch))  # pad: repeat the last world, ignore it
+            gi = np.array([g for g, _ in fill])
+            di = np.array([d for _, d in fill])
+            res = self._simulate(p_obj[gi], quat_obj[gi], joints[gi], targets[gi], grav[gi, di])
+            for w, (g, d) in enumerate(batch):
+                disp[g, d], rot[g, d], dist[g, d] = res[0][w], res[1][w], res[2][w]
+        return RunResult(displacement=disp, rotation=rot, distance=dist, targets=targets)
+
+    # -- the simulation of one batch of worlds
+
+    def _simulate(self, p_obj, quat_obj, joints, targets, gravity):
+        import newton
+
+        lay, cfg, model, W = self.layout, self.config, self.model, self.world_count
+        mass = lay.object_mass
+        q = self.q_template.copy()
+        q[:, lay.hand_joint_coord] = np.clip(joints, self.hand.joint_lower, self.hand.joint_upper)
+        q[:, lay.object_coord:lay.object_coord + 3] = p_obj
+        q[:, lay.object_coord + 3:lay.object_coord + 7] = quat_obj
+        tq = self.target_template.copy()
+        tq[:, lay.hand_joint_coord] = targets
+        tq0 = self.target_template.copy()
+        tq0[:, lay.hand_joint_coord] = q[:, lay.hand_joint_coord]
+        self.target_start.assign(tq0.reshape(-1).astype(np.float32))
+        self.target_end.assign(tq.reshape(-1).astype(np.float32))
+        s0, s1 = self.state_0, self.state_1
+        s0.joint_q.assign(q.reshape(-1).astype(np.float32))
+        s0.joint_qd.zero_()
+        newton.eval_fk(model, s0.joint_q, s0.joint_qd, s0)
+        wp.copy(s1.joint_q, s0.joint_q)
+        s1.joint_qd.zero_()
+        wp.copy(s1.body_q, s0.body_q)
+        s1.body_qd.zero_()
+        self.force.assign((gravity * mass).astype(np.float32))
+        for st in (s0, s1):
+            st.body_f.zero_()
+        self.initial_q.assign(s0.body_q.numpy()[lay.object_body::lay.bodies_per_world])
+        if isinstance(self.solver, newton.solvers.SolverMuJoCo):
+            self.solver.reset(s0, flags=0)
+        h = cfg.dt / cfg.substeps
+        k = _kernels()
+        settle = cfg.settle_steps
+        ramp = max(settle // 2, 1)
+        for step in range(settle + cfg.steps):
+            if step <= ramp:  # close the hand: targets from the grasp's joints to the pre-squeeze
+                wp.launch(k.lerp_targets, dim=len(self.target_start),
+                          inputs=[self.target_start, self.target_end, min((step + 1) / ramp, 1.0)],
+                          outputs=[self.control.joint_target_q], device=self.device)
+            if step == settle:  # then gravity: the object's weight as an external force
+                for st in (s0, s1):
+                    wp.launch(k.set_object_force, dim=W, inputs=[self.force, lay.bodies_per_world, lay.object_body],
+                              outputs=[st.body_f], device=self.device)
+            for _ in range(cfg.substeps):
+                if self.pipeline is not None:
+                    self.pipeline.collide(s0, self.contacts)
+                self.solver.step(s0, s1, self.control, self.contacts, h)
+                s0, s1 = s1, s0
+        self.state_0, self.state_1 = s0, s1
+        wp.launch(k.object_motion, dim=W, inputs=[s0.body_q, self.initial_q, self.com, lay.bodies_per_world,
+                                                  lay.object_body], outputs=[self.displacement, self.rotation],
+                  device=self.device)
+        reach = cfg.touch_distance + 0.01  # farther samples need no exact distance
+        self.distance.fill_(reach)
+        wp.launch(k.hand_object_distance, dim=(W, len(self.s_link)),
+                  inputs=[s0.body_q, lay.bodies_per_world, lay.object_body, self.sample_body, self.sample_point,
+                          self.mesh.id, reach, self.winding], outputs=[self.distance], device=self.device)
+        return self.displacement.numpy(), self.rotation.numpy(), self.distance.numpy()
+
+
+def _kernels():
+    from dgn_warp.kernels import validation
+    return validation

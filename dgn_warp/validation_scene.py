@@ -1,0 +1,281 @@
+"""The Newton scene for grasp validation: the hand (built from a :class:`~dgn_warp.hands.HandModel`, not from its
+MJCF), the object (its convex parts) and the host-side geometry the protocol needs (hand surface samples, the
+pre-squeeze).
+
+Scene frame. Every world is laid out in the **palm frame**: the palm (link 0) is welded to the world at the
+identity, and the object is placed at the inverse of the grasp's root pose. The world has *no* gravity; gravity acts
+as an external force ``m g`` on the object's centre of mass, along the test direction expressed in the palm frame.
+This makes the hand identical in every world (no gravity on it, nothing about it changes between grasps), so one
+model serves every grasp and every gravity direction: a grasp and a direction only set the *state* (object pose,
+joint angles, the object's external force) and the *control* (PD targets). It works the same for every solver,
+single- or many-world, and distances and angles measured in the palm frame are the ones relative to the palm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.hands import GeomType, HandModel
+from dgn_warp.hands.kinematics import axis_angle_matrix, link_transforms, quat_to_matrix
+
+
+# ------------------------------------------------------------------------------------------------ hand surface
+
+
+def hand_surface_samples(hand: HandModel, spacing: float = 0.002) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points on the hand's collision primitives, roughly ``spacing`` [m] apart, in their link frames.
+
+    Returns ``(link (P,) int32, point (P, 3) [m], normal (P, 3) outward unit)``. Deterministic (a grid per
+    surface patch, no randomness). Points of one geom that lie inside another geom of the same hand are kept; they
+    only ever matter as "is this link near the object", where that is harmless.
+    """
+    links, pts, nrms = [], [], []
+    for g in range(len(hand.geom_names)):
+        t = int(hand.geom_type[g])
+        size = np.asarray(hand.geom_size[g], dtype=np.float64)
+        if t == GeomType.CAPSULE:
+            p, n = _capsule_samples(size[0], size[1], spacing)
+        elif t == GeomType.BOX:
+            p, n = _box_samples(size, spacing)
+        elif t == GeomType.SPHERE:
+            p, n = _sphere_samples(size[0], spacing)
+        else:  # an unknown primitive contributes nothing rather than failing validation
+            continue
+        R = quat_to_matrix(hand.geom_quat[g])
+        pts.append(p @ R.T + hand.geom_pos[g])
+        nrms.append(n @ R.T)
+        links.append(np.full(len(p), hand.geom_link[g], dtype=np.int32))
+    if not pts:
+        return np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(links), np.concatenate(pts), np.concatenate(nrms)
+
+
+def _sphere_dirs(n: int) -> np.ndarray:
+    """``n`` near-uniform unit vectors (Fibonacci sphere)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def _sphere_samples(radius: float, spacing: float):
+    n = max(int(np.ceil(4.0 * np.pi * radius * radius / spacing ** 2)), 8)
+    d = _sphere_dirs(n)
+    return d * radius, d
+
+
+def _capsule_samples(radius: float, half_length: float, spacing: float):
+    # two hemispheres (a sphere split at the equator) and a cylinder, axis along z
+    p_s, n_s = _sphere_samples(radius, spacing)
+    p_s = p_s + np.where(p_s[:, 2:3] >= 0.0, 1.0, -1.0) * np.array([0.0, 0.0, half_length])
+    n_around = max(int(np.ceil(2.0 * np.pi * radius / spacing)), 8)
+    n_along = max(int(np.ceil(2.0 * half_length / spacing)), 1) + 1
+    a = np.linspace(0.0, 2.0 * np.pi, n_around, endpoint=False)
+    z = np.linspace(-half_length, half_length, n_along)
+    A, Z = np.meshgrid(a, z, indexing="ij")
+    n_c = np.stack([np.cos(A), np.sin(A), np.zeros_like(A)], axis=-1).reshape(-1, 3)
+    p_c = n_c * radius + np.stack([np.zeros_like(Z), np.zeros_like(Z), Z], axis=-1).reshape(-1, 3)
+    return np.concatenate([p_s, p_c]), np.concatenate([n_s, n_c])
+
+
+def _box_samples(half: np.ndarray, spacing: float):
+    pts, nrms = [], []
+    for axis in range(3):
+        u, v = [k for k in range(3) if k != axis]
+        nu = max(int(np.ceil(2.0 * half[u] / spacing)), 1) + 1
+        nv = max(int(np.ceil(2.0 * half[v] / spacing)), 1) + 1
+        U, V = np.meshgrid(np.linspace(-half[u], half[u], nu), np.linspace(-half[v], half[v], nv), indexing="ij")
+        for sign in (-1.0, 1.0):
+            p = np.zeros((U.size, 3))
+            p[:, u], p[:, v], p[:, axis] = U.ravel(), V.ravel(), sign * half[axis]
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            pts.append(p)
+            nrms.append(n)
+    return np.concatenate(pts), np.concatenate(nrms)
+
+
+# ------------------------------------------------------------------------------------------------ pre-squeeze
+
+
+def point_jacobian(hand: HandModel, joints: np.ndarray, link: int, point: np.ndarray) -> np.ndarray:
+    """(3, J) derivative of a link-frame point's position (palm frame) w.r.t. the joint angles, analytic.
+
+    Every joint on the chain from the root to ``link`` contributes ``axis_world x (x - anchor_world)``.
+    """
+    R, p = link_transforms(hand, joints)
+    x = R[link] @ point + p[link]
+    J = np.zeros((3, hand.num_joints))
+    i = link
+    while i > 0:
+        j = hand.link_joint[i]
+        if j >= 0:
+            axis_w = R[i] @ hand.joint_axis[j]
+            anchor_w = R[i] @ hand.joint_pos[j] + p[i]
+            J[:, j] = np.cross(axis_w, x - anchor_w)
+        i = hand.link_parent[i]
+    return J
+
+
+def presqueeze_targets(hand: HandModel, joints: np.ndarray, contact_links: np.ndarray, contact_points: np.ndarray,
+                       contact_normals: np.ndarray, depth: float) -> np.ndarray:
+    """PD targets (J,) [rad]: one least-squares Jacobian step that moves each contacting link's contact point
+    ``depth`` [m] further into the object along the object's outward normal.
+
+    ``contact_links`` (C,), ``contact_points`` (C, 3) [m] in the link frames, ``contact_normals`` (C, 3) the object's
+    outward unit normals in the palm frame. Row c of the system is ``n_c . (J_c dq) = -depth``; the minimum-norm
+    solution only moves joints on the contacting chains (rows of links without joints, such as the palm, are
+    dropped). The result is clipped to the joint limits.
+    """
+    q = np.asarray(joints, dtype=np.float64)
+    rows = []
+    for link, point, normal in zip(contact_links, contact_points, contact_normals):
+        row = np.asarray(normal, dtype=np.float64) @ point_jacobian(hand, q, int(link), point)
+        if np.linalg.norm(row) > 1e-9:
+            rows.append(row)
+    if not rows:
+        return np.clip(q, hand.joint_lower, hand.joint_upper)
+    A = np.stack(rows)
+    dq = np.linalg.lstsq(A, np.full(len(rows), -depth), rcond=None)[0]
+    return np.clip(q + dq, hand.joint_lower, hand.joint_upper)
+
+
+# ------------------------------------------------------------------------------------------------ Newton model
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SceneParams:
+    """Physical parameters of the scene (the public knobs live on ``ValidationConfig``)."""
+
+    kp: float  # joint PD stiffness [N m/rad]
+    kd: float  # joint PD damping [N m s/rad]
+    armature: float  # joint armature [kg m^2]
+    effort_limit: float  # [N m] the most torque a joint drive can apply
+    hand_density: float  # [kg/m^3] of the hand's collision primitives (mass only; the palm is fixed)
+    min_link_mass: float  # [kg] given to links without collision geometry
+    object_density: float  # [kg/m^3]
+    friction: float  # Coulomb coefficient of every shape (MuJoCo takes the max of a pair)
+    contact_gap: float  # [m] contact detection distance beyond the surface (no force until touching)
+    contact_ke: float  # [N/m] Newton's normal contact stiffness (XPBD ignores it; MuJoCo maps it to solref)
+    contact_kd: float  # [N s/m]
+
+
+@dataclasses.dataclass
+class SceneLayout:
+    """Where things are in the per-world template (indices local to one world)."""
+
+    bodies_per_world: int
+    joints_per_world: int
+    coords_per_world: int
+    dofs_per_world: int
+    hand_link_body: np.ndarray  # (L,) body index of each hand link
+    hand_joint_coord: np.ndarray  # (J,) joint_q index of each hand joint
+    hand_joint_dof: np.ndarray  # (J,) joint_qd / target index of each hand joint
+    object_body: int
+    object_coord: int  # first joint_q index of the object's free joint (7 coords: p, quat xyzw)
+    object_dof: int  # first joint_qd index (6)
+    object_mass: float  # [kg]
+
+
+def _quat_xyzw(R: np.ndarray) -> np.ndarray:
+    from dgn_warp.hands.kinematics import matrix_to_quat
+    return matrix_to_quat(R)
+
+
+def build_world(hand: HandModel, parts: list[tuple[np.ndarray, np.ndarray]], params: SceneParams):
+    """One world's ``ModelBuilder`` (hand welded at the identity, object free at the origin) and its layout."""
+    import newton
+
+    b = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, 0.0))
+    b.rigid_gap = params.contact_gap
+    hand_cfg = newton.ModelBuilder.ShapeConfig(
+        density=params.hand_density, mu=params.friction, ke=params.contact_ke, kd=params.contact_kd, margin=0.0,
+        gap=params.contact_gap, collision_group=-1)  # -1: hand shapes never collide with each other
+    obj_cfg = newton.ModelBuilder.ShapeConfig(
+        density=params.object_density, mu=params.friction, ke=params.contact_ke, kd=params.contact_kd, margin=0.0,
+        gap=params.contact_gap, collision_group=1)
+
+    L = hand.num_links
+    geoms_of = [[] for _ in range(L)]
+    for g in range(len(hand.geom_names)):
+        geoms_of[int(hand.geom_link[g])].append(g)
+
+    R, p = link_transforms(hand, np.zeros(hand.num_joints))
+    link_body = np.zeros(L, dtype=np.int32)
+    joint_ids = []
+    for i in range(L):
+        inertia = None
+        mass = 0.0
+        if not geoms_of[i]:
+            mass = params.min_link_mass
+            inertia = np.eye(3) * mass * 1e-4  # a 1 cm radius of gyration
+        body = b.add_link(xform=wp.transform(wp.vec3(*p[i]), wp.quat(*_quat_xyzw(R[i]))), mass=mass,
+                          inertia=inertia, label=hand.link_names[i])
+        link_body[i] = body
+        for g in geoms_of[i]:
+            xf = wp.transform(wp.vec3(*hand.geom_pos[g]), wp.quat(*hand.geom_quat[g]))
+            s = hand.geom_size[g]
+            t = int(hand.geom_type[g])
+            if t == GeomType.CAPSULE:
+                b.add_shape_capsule(body, xform=xf, radius=float(s[0]), half_height=float(s[1]), cfg=hand_cfg,
+                                    label=hand.geom_names[g])
+            elif t == GeomType.BOX:
+                b.add_shape_box(body, xform=xf, hx=float(s[0]), hy=float(s[1]), hz=float(s[2]), cfg=hand_cfg,
+                                label=hand.geom_names[g])
+            elif t == GeomType.SPHERE:
+                b.add_shape_sphere(body, xform=xf, radius=float(s[0]), cfg=hand_cfg, label=hand.geom_names[g])
+        par = int(hand.link_parent[i])
+        if par < 0:
+            joint_ids.append(b.add_joint_fixed(-1, body, label=f"{hand.link_names[i]}_weld"))
+            continue
+        off = wp.transform(wp.vec3(*hand.link_offset_pos[i]), wp.quat(*hand.link_offset_quat[i]))
+        j = int(hand.link_joint[i])
+        if j < 0:
+            joint_ids.append(b.add_joint_fixed(link_body[par], body, parent_xform=off))
+            continue
+        a = np.asarray(hand.joint_pos[j], dtype=np.float64)
+        Ro = quat_to_matrix(hand.link_offset_quat[i])
+        parent_xf = wp.transform(wp.vec3(*(hand.link_offset_pos[i] + Ro @ a)), wp.quat(*hand.link_offset_quat[i]))
+        joint_ids.append(b.add_joint_revolute(
+            link_body[par], body, parent_xform=parent_xf, child_xform=wp.transform(wp.vec3(*a), wp.quat_identity()),
+            axis=wp.vec3(*hand.joint_axis[j]), limit_lower=float(hand.joint_lower[j]),
+            limit_upper=float(hand.joint_upper[j]), target_ke=params.kp, target_kd=params.kd,
+            armature=params.armature, effort_limit=params.effort_limit, actuator_mode=newton.JointTargetMode.POSITION, label=hand.joint_names[j],
+            collision_filter_parent=True))
+    b.add_articulation(joint_ids, label=hand.name)
+
+    obj = b.add_body(xform=wp.transform_identity(), label="object")
+    for k, (V, F) in enumerate(parts):
+        mesh = newton.Mesh(np.asarray(V, np.float32), np.asarray(F, np.int32).reshape(-1))
+        b.add_shape_convex_hull(obj, mesh=mesh, cfg=obj_cfg, label=f"object_part{k}")
+
+    jq, jqd = b.joint_q_start, b.joint_qd_start
+    coord = np.zeros(hand.num_joints, dtype=np.int32)
+    dof = np.zeros(hand.num_joints, dtype=np.int32)
+    for i in range(1, L):
+        j = int(hand.link_joint[i])
+        if j >= 0:
+            coord[j] = jq[joint_ids[i]]
+            dof[j] = jqd[joint_ids[i]]
+    obj_joint = b.joint_count - 1
+    layout = SceneLayout(
+        bodies_per_world=b.body_count, joints_per_world=b.joint_count, coords_per_world=b.joint_coord_count,
+        dofs_per_world=b.joint_dof_count, hand_link_body=link_body, hand_joint_coord=coord, hand_joint_dof=dof,
+        object_body=obj, object_coord=jq[obj_joint], object_dof=jqd[obj_joint], object_mass=float(b.body_mass[obj]))
+    return b, layout
+
+
+def build_model(hand: HandModel, parts, params: SceneParams, world_count: int, device=None):
+    """A finalized Newton ``Model`` with ``world_count`` identical worlds, and the per-world layout."""
+    import newton
+
+    world, layout = build_world(hand, parts, params)
+    b = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, 0.0))
+    b.rigid_gap = params.contact_gap
+    b.replicate(world, world_count)
+    model = b.finalize(device=device)
+    return model, layout
