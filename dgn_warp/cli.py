@@ -3,6 +3,7 @@
     dgn-warp synth [--object mug|PATH] [--hand shadow|SPEC.json] [--num N] [--steps K] [--out FILE.usda] [--validate]
     dgn-warp validate STAGE [--device cpu|cuda] [--all]
     dgn-warp eval STAGE [--sheet FILE.png]
+    dgn-warp convert IN OUT        (stage <-> DexGraspNet .npy)
     dgn-warp info
 
 User mistakes (missing or broken files, unknown hands or devices, bad numbers) print one line naming the thing at
@@ -83,6 +84,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--count", type=_positive_int, default=12, help="grasps on the contact sheet")
     e.add_argument("--hand", default=None, help="hand spec, when the stage's hand is not a built-in one")
     e.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1")
+
+    c = sub.add_parser("convert", help="convert between a grasp stage and DexGraspNet's .npy grasp files",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    c.add_argument("input", help="a stage (.usda/.usdc/.usd) or a DexGraspNet .npy")
+    c.add_argument("output", help="a DexGraspNet .npy or a stage")
+    c.add_argument("--object", default=None, help="for .npy -> stage: the object (built-in name or mesh file)")
+    c.add_argument("--scale", type=_positive_float, default=None,
+                   help="for .npy -> stage: object scale [m] (default: the file's own, if all grasps share it)")
+    c.add_argument("--hand", default="shadow", help="the hand the grasps are for")
 
     sub.add_parser("info", help="list built-in hands, objects and devices")
     return ap
@@ -246,6 +256,39 @@ def cmd_eval(a) -> int:
     return 0
 
 
+def cmd_convert(a) -> int:
+    import numpy as np
+
+    from dgn_warp.hands import load_hand
+    from dgn_warp.reference_format import load_reference, save_reference
+    from dgn_warp.stages import write_grasp_stage
+
+    stage_ext = (".usda", ".usdc", ".usd")
+    if a.input.lower().endswith(stage_ext) and a.output.endswith(".npy"):
+        grasps, hand, obj = _stage_inputs(a.input, None if a.hand == "shadow" else a.hand)
+        save_reference(a.output, grasps, obj.scale)
+        print(f"{len(grasps)} grasps -> {a.output}")
+        return 0
+    if a.input.endswith(".npy") and a.output.lower().endswith(stage_ext):
+        from dgn_warp.objects import load_object
+
+        if a.object is None:
+            raise InputError("--object", "converting a .npy to a stage needs the object (a built-in name or a mesh)")
+        hand = load_hand(a.hand)
+        grasps, scales = load_reference(a.input, hand)
+        scale = a.scale
+        if scale is None:
+            if len(scales) == 0 or not np.allclose(scales, scales[0]):
+                raise InputError(a.input, "its grasps have different scales; pass --scale to pick one")
+            scale = float(scales[0])
+        obj = load_object(a.object, scale=scale)
+        path = write_grasp_stage(_check_out(a.output), grasps, hand=hand, object_vertices=obj.vertices,
+                                 object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
+        print(f"{len(grasps)} grasps -> {path}")
+        return 0
+    raise InputError(f"{a.input} -> {a.output}", "convert needs one stage (.usda/.usdc/.usd) and one .npy")
+
+
 def cmd_info(a) -> int:
     import warp as wp
 
@@ -265,7 +308,8 @@ def main(argv=None) -> int:
 
     wp.config.quiet = True  # compile times are reported in our own summary
     try:
-        commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "info": cmd_info}
+        commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
+                    "info": cmd_info}
         return commands[args.command](args)
     except InputError as e:
         print(f"dgn-warp: error: {e}", file=sys.stderr)
