@@ -111,6 +111,22 @@ def test_penetrating_palm_reports_depth_and_fails(shadow, tmp_path):
     assert not out.sim_success[0] and not out.sim_success_strict[0]
 
 
+def test_many_world_backend_matches_mujoco_c(shadow, pinch):
+    """MuJoCo Warp, many worlds per launch (the CUDA path, here on the CPU), against MuJoCo's C library."""
+    obj, g = pinch
+    both = g.subset([0, 0])
+    both.root_position[1] += np.array([0.0, 0.0, 0.3], np.float32)  # the second one far away
+    cfg = ValidationConfig(steps=50)
+    ref = validate_grasps(shadow, obj, both, config=dataclasses.replace(cfg, solver="mujoco_cpu"), device="cpu",
+                          progress=False)
+    out = validate_grasps(shadow, obj, both, config=dataclasses.replace(cfg, solver="mujoco_warp"), device="cpu",
+                          progress=False)
+    np.testing.assert_array_equal(out.sim_success, [True, False])
+    np.testing.assert_array_equal(out.sim_success_strict, ref.sim_success_strict)
+    np.testing.assert_allclose(out.object_displacement, ref.object_displacement, rtol=0.01, atol=1e-4)
+    np.testing.assert_allclose(out.object_rotation, ref.object_rotation, rtol=0.01, atol=0.2)
+
+
 def test_point_jacobian_matches_finite_differences(shadow):
     rng = np.random.default_rng(0)
     q = shadow.joint_lower + (shadow.joint_upper - shadow.joint_lower) * rng.uniform(size=shadow.num_joints)
