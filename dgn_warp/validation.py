@@ -256,18 +256,18 @@ def validate_grasps(hand: HandModel, obj, grasps: GraspSet, *, config: Validatio
     runner = _Runner(hand, vertices, faces, object_parts, config, device, kind=kind, world_count=worlds)
     bar = _progress(len(idx), progress)
     try:
-        for chunk in runner.chunks(idx):
-            res = runner.run(R_root[chunk], pos[todo][chunk], clean.joint_positions[chunk].astype(np.float64))
-            g = todo[chunk]
+        for sub in runner.chunks(idx):  # indices into todo
+            res = runner.run(R_root[sub], pos[todo[sub]], clean.joint_positions[sub].astype(np.float64))
+            g = todo[sub]
             out.object_displacement[g] = res.displacement.max(1)
             out.object_rotation[g] = res.rotation.max(1)
             touching = (res.distance <= config.touch_distance).all(1)
             steady = ((res.displacement < config.max_displacement)
                       & (res.rotation < config.max_rotation_deg)).all(1)
-            ok_pen = ~(pen[chunk] > config.max_penetration)
+            ok_pen = ~(pen[sub] > config.max_penetration)
             out.sim_success[g] = touching & ok_pen
             out.sim_success_strict[g] = steady & ok_pen
-            bar.update(len(chunk))
+            bar.update(len(sub))
     finally:
         bar.close()
     return out
@@ -362,10 +362,10 @@ class _Runner:
         self.distance = wp.zeros(W, dtype=float, device=device)
 
     def chunks(self, idx: np.ndarray):
-        """Grasp index chunks that fill one batch of worlds (6 directions per grasp)."""
+        """``idx`` in chunks that fill one batch of worlds (6 directions per grasp)."""
         per = max(self.world_count // 6, 1)
         for s in range(0, len(idx), per):
-            yield np.arange(s, min(s + per, len(idx)))
+            yield idx[s:s + per]
 
     # -- per-grasp host work
 

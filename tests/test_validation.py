@@ -105,10 +105,14 @@ def test_penetrating_palm_reports_depth_and_fails(shadow, tmp_path):
     centre = np.array([0.0, face_y + depth - half[1], 0.05])  # the cube's centre in the palm frame, identity rotation
     q = shadow.canonical_joints.copy()
     q[17:] = 0.0  # the thumb straight, clear of the cube
-    grasps = _grasp_set(shadow, np.eye(3)[None], -centre[None], q[None])
-    out = validate_grasps(shadow, obj, grasps, device="cpu", progress=False)
+    far = -centre + np.array([0.0, 0.0, 0.3])  # and one far away, in the same call
+    grasps = _grasp_set(shadow, np.stack([np.eye(3)] * 2), np.stack([-centre, far]), np.stack([q, q]))
+    out = validate_grasps(shadow, obj, grasps, config=ValidationConfig(steps=30, settle_steps=2), device="cpu",
+                          progress=False)
     assert abs(out.max_penetration[0] - depth) < 0.0005, out.max_penetration
     assert not out.sim_success[0] and not out.sim_success_strict[0]
+    assert np.isnan(out.object_displacement[0])  # failed on penetration: not simulated
+    assert out.max_penetration[1] == 0.0 and out.object_displacement[1] > 0.5  # simulated: fell
 
 
 def test_many_world_backend_matches_mujoco_c(shadow, pinch):
