@@ -126,13 +126,14 @@ class ValidationConfig:
     mujoco_cone: str = "elliptic"  # MuJoCo friction cone: "elliptic" or "pyramidal"
     mujoco_impratio: float = 10.0  # MuJoCo frictional-to-normal impedance ratio (>1: stiffer, less slip)
     mujoco_iterations: int = 50  # MuJoCo solver iterations per substep
+    mujoco_ls_iterations: int = 50  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
     xpbd_iterations: int = 8  # XPBD iterations per substep
 
     def __post_init__(self):
         if isinstance(self.settle_steps, bool) or int(self.settle_steps) != self.settle_steps or self.settle_steps < 0:
             raise ValueError(f"ValidationConfig.settle_steps must be a non-negative integer, got {self.settle_steps!r}")
         for name in ("steps", "substeps", "surface_points", "coacd_max_parts", "mujoco_iterations", "xpbd_iterations",
-                     "auto_cpu_batch_threshold"):
+                     "auto_cpu_batch_threshold", "mujoco_ls_iterations"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < 1:
                 raise ValueError(f"ValidationConfig.{name} must be a positive integer, got {v!r}")
@@ -345,7 +346,8 @@ class _Runner:
             cpu = self.kind is ValidationSolver.MUJOCO_CPU
             self.solver = newton.solvers.SolverMuJoCo(
                 model, use_mujoco_cpu=cpu, solver="newton", integrator="implicitfast", cone=config.mujoco_cone,
-                impratio=config.mujoco_impratio, iterations=config.mujoco_iterations, ls_iterations=20,
+                impratio=config.mujoco_impratio, iterations=config.mujoco_iterations,
+                ls_iterations=config.mujoco_ls_iterations,
                 nconmax=None if cpu else 128, njmax=None if cpu else 600, kinematic_switchable_roots=False)
         else:
             self.solver = newton.solvers.SolverXPBD(model, iterations=config.xpbd_iterations)
