@@ -10,8 +10,8 @@ OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 what=${1:-all}
 if [[ $what == all || $what == tests ]]; then
-  python3 -m pytest -q -x -p no:cacheprovider tests/test_kinematics.py tests/test_energy.py tests/test_synthesis.py \
-    -k "cuda or synthesis" 2>&1 | tail -30 | tee "$OUT/tests.txt"
+  python3 -m pytest -q -p no:cacheprovider tests/test_kinematics.py tests/test_energy.py tests/test_synthesis.py \
+    tests/test_validation.py -k "cuda" 2>&1 | tail -30 | tee "$OUT/tests.txt"
 fi
 if [[ $what == all || $what == bench ]]; then
   python3 benchmarks/synthesis_throughput.py --device cuda --batches 1024,4096,16384,65536 --steps 100 \
