@@ -1,0 +1,57 @@
+"""`dgn-warp validate` and `dgn-warp eval` as a user runs them, on a small synthesized stage."""
+
+import os
+
+import numpy as np
+import pytest
+
+from dgn_warp.cli import main
+
+
+@pytest.fixture(scope="module")
+def small_stage(tmp_path_factory):
+    out = tmp_path_factory.mktemp("stage") / "box.usda"
+    assert main(["synth", "--object", "box", "--scale", "0.05", "--num", "3", "--steps", "200", "--out", str(out),
+                 "--quiet"]) == 0
+    return out
+
+
+def test_validate_writes_results_into_the_stage(small_stage, capsys):
+    from dgn_warp.stages import check_grasp_stage, read_grasp_stage
+
+    assert main(["validate", str(small_stage), "--all", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "strict criterion" in text and "validated" in text
+    g, _ = read_grasp_stage(str(small_stage))
+    assert check_grasp_stage(str(small_stage)) == []
+    # every grasp was validated: penetration is measured for all, and the flags agree with the numbers
+    assert np.all(np.isfinite(g.max_penetration))
+    sim = np.isfinite(g.object_displacement)
+    assert np.all(g.sim_success_strict[sim] == ((g.object_displacement[sim] < 0.02)
+                                                & (g.object_rotation[sim] < 15.0)
+                                                & (g.max_penetration[sim] <= 0.001)))
+    assert not np.any(g.sim_success_strict[~sim])
+
+
+def test_eval_prints_the_table_and_writes_a_sheet(small_stage, capsys, tmp_path):
+    sheet = tmp_path / "sheet.png"
+    assert main(["eval", str(small_stage), "--sheet", str(sheet)]) == 0
+    text = capsys.readouterr().out
+    assert "filter %" in text and "strict %" in text and "Q1" in text and "validated" in text
+    from PIL import Image
+
+    img = np.asarray(Image.open(sheet).convert("RGB")).astype(float)
+    assert img.std() > 10, "the contact sheet is blank"
+
+
+def test_validate_and_eval_bad_inputs(tmp_path, capsys):
+    missing = tmp_path / "none.usda"
+    for cmd in (["validate", str(missing)], ["eval", str(missing)]):
+        assert main(cmd) == 2
+        err = capsys.readouterr().err
+        assert "none.usda" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    junk = tmp_path / "junk.usda"
+    junk.write_text("this is not USD")
+    assert main(["validate", str(junk)]) == 2
+    assert "junk.usda" in capsys.readouterr().err
+    assert not os.path.exists(missing)
