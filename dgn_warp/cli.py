@@ -21,7 +21,7 @@ from dgn_warp.errors import InputError
 
 DEFAULT_OBJECT = "mug"
 DEFAULT_NUM = 64
-DEFAULT_STEPS = 3000
+DEFAULT_STEPS = 6000
 
 
 def _positive_int(text: str) -> int:

@@ -36,7 +36,7 @@ def _hand_signed_distance(hand, joints, R0, p0, points):
 @pytest.mark.parametrize("name", ["bottle", "box"])
 def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device):
     obj = load_object(name, scale=0.1)
-    cfg = SynthesisConfig(num_grasps=16, seed=1, annealing=AnnealingConfig(steps=600))
+    cfg = SynthesisConfig(num_grasps=16, seed=1, annealing=AnnealingConfig(steps=1500))
     result = synthesize(shadow, obj, cfg, device=device, progress=False)
     g = result.grasps
     assert len(g) == 16
