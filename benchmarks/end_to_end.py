@@ -23,6 +23,7 @@ def main() -> None:
     ap.add_argument("--num", type=int, default=64)
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--batch-size", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-validate", action="store_true")
     ap.add_argument("--max-validate", type=int, default=None, help="validate at most this many passing grasps")
     a = ap.parse_args()
@@ -63,7 +64,8 @@ def main() -> None:
         obj = load_object(name_obj)
         if device.is_cuda:
             wp.synchronize_device(device)
-        cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, annealing=AnnealingConfig(steps=a.steps))
+        cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
+                              annealing=AnnealingConfig(steps=a.steps))
         t0 = time.perf_counter()
         res = synthesize(hand, obj, cfg, device=device, progress=False)
         synth_s = time.perf_counter() - t0

@@ -22,7 +22,9 @@ class FilterConfig:
     # [m] deepest object point in the hand, or hand sphere in the object: the validation's own 1 mm limit, so the
     # filter does not pass grasps that physics would fail for penetration alone
     max_penetration: float = 0.001
-    max_e_fc: float = 0.5  # force-closure residual ||Gc||^2 (4 unit normals: 0 is perfect, 16 the worst)
+    # force-closure residual ||Gc||^2 (4 unit normals: 0 is perfect, 16 the worst). Measured on the mug and bottle:
+    # grasps above 0.1 pass strict validation about half as often as those below 0.02.
+    max_e_fc: float = 0.2
     max_e_spen: float = 0.005  # [m] summed self-penetration of the hand's spheres
     max_e_joints: float = 0.02  # [rad] summed joint-limit and tendon-coupling violation
 
