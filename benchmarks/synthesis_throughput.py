@@ -18,7 +18,7 @@ import time
 
 
 def cold_compile_seconds(device: str) -> float:
-    code = ("import time, warp as wp; wp.config.quiet=True; wp.init(); "
+    code = ("import time, warp as wp; wp.config.log_level = wp.LOG_WARNING; wp.init(); "
             "from dgn_warp.warmup import compile_kernels; t=time.perf_counter(); compile_kernels(%r); "
             "print(time.perf_counter()-t)" % device)
     with tempfile.TemporaryDirectory() as cache:
@@ -40,7 +40,7 @@ def main() -> None:
     import numpy as np
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.annealing import Annealer, AnnealingConfig
     from dgn_warp.energy import GraspEnergy, ObjectArrays
     from dgn_warp.hand_arrays import HandArrays

@@ -306,7 +306,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     import warp as wp
 
-    wp.config.quiet = True  # compile times are reported in our own summary
+    wp.config.log_level = wp.LOG_WARNING  # compile times are reported in our own summary
     try:
         commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
                     "info": cmd_info}

@@ -8,7 +8,7 @@ os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.path.dirname(__file__),
 def _devices():
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     wp.init()
     return ["cpu"] + (["cuda:0"] if wp.is_cuda_available() else [])
 
