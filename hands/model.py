@@ -92,3 +92,28 @@ class HandModel:
         for i in range(1, self.num_links):
             depth[i] = depth[self.link_parent[i]] + 1
         return depth
+
+
+def tree_arrays(*, link_names, parent, off_pos, off_quat, link_joint, j_names, j_axis, j_pos, j_lo, j_hi, g_names,
+                g_link, g_type, g_pos, g_quat, g_size, visuals, couplings) -> dict:
+    """The kinematics dict a hand reader returns (see ``read_mjcf``), from per-item lists."""
+    return dict(
+        link_names=tuple(link_names),
+        link_parent=np.array(parent, dtype=np.int32),
+        link_offset_pos=np.array(off_pos, dtype=np.float64),
+        link_offset_quat=np.array(off_quat, dtype=np.float64),
+        link_joint=np.array(link_joint, dtype=np.int32),
+        joint_names=tuple(j_names),
+        joint_axis=np.array(j_axis, dtype=np.float64).reshape(-1, 3),
+        joint_pos=np.array(j_pos, dtype=np.float64).reshape(-1, 3),
+        joint_lower=np.array(j_lo, dtype=np.float64),
+        joint_upper=np.array(j_hi, dtype=np.float64),
+        geom_names=tuple(g_names),
+        geom_link=np.array(g_link, dtype=np.int32),
+        geom_type=np.array(g_type, dtype=np.int32),
+        geom_pos=np.array(g_pos, dtype=np.float64).reshape(-1, 3),
+        geom_quat=np.array(g_quat, dtype=np.float64).reshape(-1, 4),
+        geom_size=np.array(g_size, dtype=np.float64).reshape(-1, 3),
+        visual_refs=visuals,
+        couplings=tuple(couplings),
+    )
