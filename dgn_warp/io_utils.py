@@ -7,9 +7,20 @@ import os
 import tempfile
 
 
+def _default_mode() -> int:
+    # The umask can only be read by setting it; the window with umask 0 is two syscalls long.
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 @contextlib.contextmanager
-def atomic_path(path: str, suffix: str | None = None):
-    """Yield a temporary path beside ``path``; on success it is renamed to ``path``, on error removed."""
+def atomic_path(path: str, suffix: str | None = None, mode: int | None = None):
+    """Yield a temporary path beside ``path``; on success it is renamed to ``path``, on error removed.
+
+    The result gets permission bits ``mode``, else those of the file it replaces, else what a plain ``open`` gives
+    under the umask (``mkstemp`` alone would leave it private, 0600).
+    """
     path = os.path.abspath(path)
     folder = os.path.dirname(path)
     os.makedirs(folder, exist_ok=True)
@@ -18,6 +29,9 @@ def atomic_path(path: str, suffix: str | None = None):
     os.close(fd)
     try:
         yield tmp
+        if mode is None:
+            mode = (os.stat(path).st_mode & 0o777) if os.path.exists(path) else _default_mode()
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -230,30 +230,21 @@ def build_stage(grasps: GraspSet, *, hand, object_vertices, object_faces, object
     return layer
 
 
-def _default_mode() -> int:
-    # The umask can only be read by setting it; the window with umask 0 is two syscalls long.
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
 def export_layer(layer, path: str, fmt: str, mode: int | None = None) -> None:
     """Export ``layer`` to ``path`` in format ``fmt`` via a temporary file renamed over it (atomic). ``mode``: the
-    file's permission bits (default: what a plain ``open`` would give under the umask)."""
+    file's permission bits (default: those of the file replaced, else what a plain ``open`` gives under the umask)."""
     from pxr import Tf
 
     # The .usd format takes its encoding from the "format" argument; .usda/.usdc are fixed by the extension.
     args = {"format": fmt} if os.path.splitext(path)[1].lower() == ".usd" else {}
     try:
-        with atomic_path(path) as tmp:
+        with atomic_path(path, mode=mode) as tmp:
             try:
                 ok = layer.Export(tmp, args=args)
             except Tf.ErrorException as e:
                 raise InputError(path, f"cannot write the USD stage ({tf_reason(e)})") from None
             if not ok:
                 raise InputError(path, "cannot write the USD stage (export failed)")
-            # mkstemp makes the temporary 0600; a stage is a dataset file others read.
-            os.chmod(tmp, _default_mode() if mode is None else mode)
     except OSError as e:
         raise InputError(path, f"cannot write ({e.strerror or e})") from None
 

@@ -200,12 +200,14 @@ def test_read_errors(tmp_path, hand):
         write(tmp_path / "g.obj", random_grasps(hand), hand)
 
 
-def test_failed_write_leaves_no_file(tmp_path, hand, monkeypatch):
-    from dgn_warp.stages import writer
+def _boom(*args, **kwargs):
+    raise RuntimeError("boom")
 
+
+def test_failed_write_leaves_no_file(tmp_path, hand, monkeypatch):
     g = random_grasps(hand)
-    # A failure after the temporary file was fully exported, just before the rename.
-    monkeypatch.setattr(writer, "_default_mode", lambda: (_ for _ in ()).throw(RuntimeError("boom")))
+    # A failure after the temporary file was fully exported, just before the rename (setting its mode).
+    monkeypatch.setattr(os, "chmod", _boom)
     with pytest.raises(RuntimeError, match="boom"):
         write(tmp_path / "g.usdc", g, hand)
     assert os.listdir(tmp_path) == []
@@ -213,7 +215,7 @@ def test_failed_write_leaves_no_file(tmp_path, hand, monkeypatch):
     # A failing write leaves an existing stage untouched.
     path = write(tmp_path / "g.usdc", g, hand)
     before = open(path, "rb").read()
-    monkeypatch.setattr(writer, "_default_mode", lambda: (_ for _ in ()).throw(RuntimeError("boom")))
+    monkeypatch.setattr(os, "chmod", _boom)
     with pytest.raises(RuntimeError):
         write(tmp_path / "g.usdc", random_grasps(hand, seed=1), hand)
     assert open(path, "rb").read() == before and os.listdir(tmp_path) == ["g.usdc"]
