@@ -104,9 +104,10 @@ def _default_out(object_arg: str) -> str:
 
 
 def _check_out(path: str) -> str:
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in (".usda", ".usdc", ".usd"):
-        raise InputError(path, "output must end in .usda, .usdc or .usd")
+    """Refuse a bad output path before any work is done (the writer would refuse it only at the end)."""
+    from dgn_warp.stages.writer import stage_format
+
+    stage_format(path)
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise InputError(path, f"output folder {folder} does not exist")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
 from dgn_warp.hands.model import GeomType
 from dgn_warp.metrics import q1_epsilon
 
@@ -113,9 +113,7 @@ def link_surface_samples(hand, samples_per_link: int = 200) -> tuple[np.ndarray,
 
 def grasp_root_pose(grasps, i: int) -> tuple[np.ndarray, np.ndarray]:
     """Root rotation (3, 3) and position (3,) [m] of grasp i (GraspSet quaternions are real-first)."""
-    q = np.asarray(grasps.root_orientation[i], dtype=np.float64)
-    q = q / np.linalg.norm(q)
-    return quat_to_matrix(np.roll(q, -1)), np.asarray(grasps.root_position[i], dtype=np.float64)
+    return wxyz_to_matrix(grasps.root_orientation[i]), np.asarray(grasps.root_position[i], dtype=np.float64)
 
 
 def _link_sdf(hand, links: np.ndarray, points: np.ndarray, R: np.ndarray, p: np.ndarray

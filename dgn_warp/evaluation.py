@@ -9,13 +9,12 @@ from dgn_warp.energy import EnergyWeights, GraspEnergy, ObjectArrays
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
-from dgn_warp.hands.kinematics import quat_to_matrix
+from dgn_warp.hands.kinematics import wxyz_to_matrix
 
 
 def grasps_to_poses(grasps: GraspSet) -> np.ndarray:
     """(N, 9 + J) float32 pose vectors from a GraspSet's root position, quaternion (w first) and joints."""
-    q = np.asarray(grasps.root_orientation, dtype=np.float64)
-    R = quat_to_matrix(np.concatenate([q[:, 1:], q[:, :1]], axis=1)).reshape(-1, 3, 3)
+    R = wxyz_to_matrix(grasps.root_orientation).reshape(-1, 3, 3)
     return np.concatenate([grasps.root_position, R[:, :, 0], R[:, :, 1], grasps.joint_positions], axis=1).astype(
         np.float32)
 

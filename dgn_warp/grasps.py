@@ -59,3 +59,19 @@ class GraspSet:
             else:
                 out[f.name] = v
         return GraspSet(**out)
+
+    @classmethod
+    def concatenate(cls, sets: "list[GraspSet]") -> "GraspSet":
+        """One GraspSet holding the grasps of ``sets`` (same hand) in order."""
+        if len(sets) == 1:
+            return sets[0]
+        out = {}
+        for f in dataclasses.fields(cls):
+            v = getattr(sets[0], f.name)
+            if f.name == "terms":
+                out[f.name] = {k: np.concatenate([s.terms[k] for s in sets]) for k in v}
+            elif isinstance(v, np.ndarray):
+                out[f.name] = np.concatenate([getattr(s, f.name) for s in sets])
+            else:
+                out[f.name] = v
+        return cls(**out)

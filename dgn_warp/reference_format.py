@@ -13,7 +13,7 @@ import numpy as np
 
 from dgn_warp.errors import InputError
 from dgn_warp.grasps import ENERGY_TERMS, GraspSet
-from dgn_warp.hands.kinematics import matrix_to_quat, quat_to_matrix
+from dgn_warp.hands.kinematics import matrix_to_wxyz, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 
 _T = ("WRJTx", "WRJTy", "WRJTz")
@@ -45,8 +45,7 @@ def matrix_to_euler_sxyz(R: np.ndarray) -> np.ndarray:
 
 def to_reference(grasps: GraspSet, scale: float) -> list[dict]:
     """The reference's list of ``{"scale", "qpos"}`` dicts for every grasp."""
-    q = np.asarray(grasps.root_orientation, dtype=np.float64)
-    R = quat_to_matrix(np.concatenate([q[:, 1:], q[:, :1]], axis=1)).reshape(-1, 3, 3)
+    R = wxyz_to_matrix(grasps.root_orientation).reshape(-1, 3, 3)
     eul = matrix_to_euler_sxyz(R)
     out = []
     for i in range(len(grasps)):
@@ -77,10 +76,9 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
             raise InputError(what, f"entry {i} is not a DexGraspNet grasp (missing or bad {err})") from None
     if not (np.isfinite(pos).all() and np.isfinite(eul).all() and np.isfinite(joints).all()):
         raise InputError(what, "grasps hold NaN or infinite values")
-    q = matrix_to_quat(euler_sxyz_to_matrix(eul))  # xyzw
     nan = np.full(n, np.nan, np.float32)
     g = GraspSet(hand=hand.name, joint_names=tuple(names), root_position=pos.astype(np.float32),
-                 root_orientation=np.concatenate([q[:, 3:], q[:, :3]], 1).astype(np.float32),
+                 root_orientation=matrix_to_wxyz(euler_sxyz_to_matrix(eul)).astype(np.float32),
                  joint_positions=joints.astype(np.float32), energy=nan.copy(),
                  terms={k: nan.copy() for k in ENERGY_TERMS}, passed_filter=np.zeros(n, bool))
     return g, scales

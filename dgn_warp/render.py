@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 
 __all__ = ["Camera", "OBJECT_RGB", "HAND_RGB", "BACKGROUND_RGB", "render_meshes", "posed_hand_mesh",
@@ -208,8 +208,7 @@ def _hand_mesh_local(hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def posed_hand_mesh(hand, grasps, i: int, _local=None) -> tuple[np.ndarray, np.ndarray]:
     """World vertices (V, 3) [m] and faces (F, 3) of the hand in grasp i (quaternions in GraspSet are wxyz)."""
     v_local, v_link, faces = _local if _local is not None else _hand_mesh_local(hand)
-    q = np.asarray(grasps.root_orientation[i], dtype=np.float64)
-    R0 = quat_to_matrix(np.roll(q / np.linalg.norm(q), -1))
+    R0 = wxyz_to_matrix(grasps.root_orientation[i])
     R, p = link_transforms(hand, np.asarray(grasps.joint_positions[i], dtype=np.float64), R0,
                            np.asarray(grasps.root_position[i], dtype=np.float64))
     return np.einsum("vij,vj->vi", R[v_link], v_local) + p[v_link], faces

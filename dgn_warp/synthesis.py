@@ -15,7 +15,7 @@ from dgn_warp.filter import passes_filter
 from dgn_warp.grasps import ENERGY_TERMS, GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
-from dgn_warp.hands.kinematics import matrix_to_quat
+from dgn_warp.hands.kinematics import matrix_to_wxyz
 from dgn_warp.initialization import initial_poses, pose_to_root
 
 
@@ -38,12 +38,11 @@ def poses_to_grasps(hand: HandModel, pose: np.ndarray, energy: np.ndarray, terms
                     passed: np.ndarray, contact_distance_max: np.ndarray,
                     penetration: np.ndarray | None = None) -> GraspSet:
     root, R, joints = pose_to_root(pose)
-    q = matrix_to_quat(R)  # xyzw
     return GraspSet(
         hand=hand.name,
         joint_names=hand.joint_names,
         root_position=root.astype(np.float32),
-        root_orientation=np.concatenate([q[:, 3:], q[:, :3]], axis=1).astype(np.float32),
+        root_orientation=matrix_to_wxyz(R).astype(np.float32),
         joint_positions=joints.astype(np.float32),
         energy=energy.astype(np.float32),
         terms={k: terms[k].astype(np.float32) for k in ENERGY_TERMS},
@@ -112,15 +111,11 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         t_init += time.perf_counter() - t
         t = time.perf_counter()
         desc = f"synth {b0 // batch + 1}/{-(-n_total // batch)}" if n_total > batch else "synth"
-        acc_sum = 0.0
-        acc_count = 0
         with _progress(ac.steps, desc, progress) as bar:
             for s in range(ac.steps):
                 opt.step()
                 if (s + 1) % config.progress_interval == 0 or s + 1 == ac.steps:
                     acc = opt.accepted.numpy()
-                    acc_sum += float(acc.mean())
-                    acc_count += 1
                     e = opt.current_energy.numpy()
                     bar.set_postfix_str(f"E={np.nanmean(e):.3f} accept={acc.mean():.0%}", refresh=False)
                     bar.update((s + 1) - bar.n)
@@ -138,22 +133,8 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         results.append(poses_to_grasps(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
         t_eval += time.perf_counter() - t
     timings.update(init=t_init, optimize=t_opt, evaluate=t_eval)
-    grasps = _concat(results)
+    grasps = GraspSet.concatenate(results)
     return SynthesisResult(grasps=grasps, timings=timings, device=str(device),
                            contact_indices=np.concatenate(contact_idx).astype(np.int32),
                            contact_points=np.concatenate(contact_pts).astype(np.float32))
 
-
-def _concat(sets: list[GraspSet]) -> GraspSet:
-    if len(sets) == 1:
-        return sets[0]
-    first = sets[0]
-    cat = lambda name: np.concatenate([getattr(s, name) for s in sets])  # noqa: E731
-    return GraspSet(
-        hand=first.hand, joint_names=first.joint_names,
-        root_position=cat("root_position"), root_orientation=cat("root_orientation"),
-        joint_positions=cat("joint_positions"), energy=cat("energy"),
-        terms={k: np.concatenate([s.terms[k] for s in sets]) for k in first.terms},
-        passed_filter=cat("passed_filter"), contact_distance_max=cat("contact_distance_max"),
-        max_penetration=cat("max_penetration"),
-    )

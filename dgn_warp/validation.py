@@ -70,7 +70,7 @@ import warp as wp
 
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import HandModel
-from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, quat_to_matrix
+from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, wxyz_to_matrix
 from dgn_warp.validation_scene import (SceneParams, build_model, hand_surface_samples, presqueeze_targets)
 
 log = logging.getLogger(__name__)
@@ -249,7 +249,7 @@ def validate_grasps(hand: HandModel, obj, grasps: GraspSet, *, config: Validatio
     sim = np.ones(len(todo), dtype=bool) if config.simulate_penetrating else ~(pen > config.max_penetration)
 
     # 2.-3. simulate
-    R_root = quat_to_matrix(np.concatenate([clean.root_orientation[:, 1:], clean.root_orientation[:, :1]], 1))
+    R_root = wxyz_to_matrix(clean.root_orientation)
     idx = np.flatnonzero(sim)
     if len(idx) == 0:
         return out

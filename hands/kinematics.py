@@ -40,6 +40,18 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     return out.reshape(m.shape[:-2] + (4,))
 
 
+def wxyz_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
+    """(..., 4) real-first quaternions (the GraspSet / USD order), normalized here, -> (..., 3, 3)."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return quat_to_matrix(q[..., [1, 2, 3, 0]])
+
+
+def matrix_to_wxyz(m: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 4) real-first quaternions, w >= 0."""
+    return matrix_to_quat(m)[..., [3, 0, 1, 2]]
+
+
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     axis = np.asarray(axis, dtype=np.float64)
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])

@@ -125,11 +125,9 @@ def _mesh(stage, path: str, vertices: np.ndarray, faces: np.ndarray, color):
 def link_matrices(hand, grasps: GraspSet) -> np.ndarray:
     """(N, L, 4, 4) float64 world transform of every link for every grasp, in USD's row-vector convention
     (``p_world = p_link @ M``: rotation transposed in the upper 3x3, translation in the last row)."""
-    from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+    from dgn_warp.hands.kinematics import link_transforms, wxyz_to_matrix
 
-    q = np.asarray(grasps.root_orientation, np.float64)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)  # quat_to_matrix assumes a unit quaternion
-    root_rot = quat_to_matrix(q[:, [1, 2, 3, 0]])  # wxyz -> the xyzw that hands.kinematics takes
+    root_rot = wxyz_to_matrix(grasps.root_orientation)
     out = np.zeros((len(grasps), hand.num_links, 4, 4))
     out[:, :, 3, 3] = 1.0
     for i in range(len(grasps)):

@@ -59,3 +59,17 @@ def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device)
         # penetration of object surface points into the hand, with an independent hand SDF
         depth = np.maximum(-_hand_signed_distance(shadow, joints[i], R[i], root[i], surface), 0).max()
         assert depth < 0.005, f"grasp {i}: penetration {1000 * depth:.1f} mm"
+
+
+def test_batches_are_concatenated_in_order(shadow):
+    obj = load_object("box", scale=0.05)
+    cfg = SynthesisConfig(num_grasps=5, batch_size=2, seed=3, annealing=AnnealingConfig(steps=5))
+    res = synthesize(shadow, obj, cfg, device="cpu", progress=False)
+    g = res.grasps
+    assert len(g) == 5 and res.contact_points.shape == (5, 4, 3)
+    for name in ("root_position", "root_orientation", "joint_positions", "energy", "passed_filter",
+                 "contact_distance_max", "max_penetration", "sim_success", "q1"):
+        assert len(getattr(g, name)) == 5, name
+    assert all(len(v) == 5 for v in g.terms.values())
+    # batches start from different initial poses
+    assert len(np.unique(np.round(g.root_position, 5), axis=0)) == 5
