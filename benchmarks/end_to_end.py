@@ -4,7 +4,7 @@
     python benchmarks/end_to_end.py --device cpu --num 64 --steps 3000 --objects mug,bottle
 
 Prints one table, one row per object: device; batch size; grasp-steps/s; synthesis s; validation s; validated
-grasps/s (grasps that pass strict validation per second of synthesis + filter + validation); strict success % of
+grasps/s; world-steps/s (simulated worlds x solver substeps per second of validation); validated grasps/s (grasps that pass strict validation per second of synthesis + filter + validation); strict success % of
 the filter-passing grasps; peak GPU memory. The cold kernel compile is timed separately (first, before any row),
 so the rows measure warm runs. Validation runs on the filter-passing grasps only, as the pipeline does.
 """
@@ -26,6 +26,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-validate", action="store_true")
     ap.add_argument("--max-validate", type=int, default=None, help="validate at most this many passing grasps")
+    ap.add_argument("--worlds-per-batch", type=int, default=None,
+                    help="validation worlds per Newton model (default: ValidationConfig's)")
     a = ap.parse_args()
 
     import numpy as np
@@ -51,15 +53,18 @@ def main() -> None:
     warm = synthesize(hand, obj0, SynthesisConfig(num_grasps=8, annealing=AnnealingConfig(steps=4)), device=device,
                       progress=False)
     if not a.no_validate:
-        from dgn_warp.validation import validate_grasps
+        from dgn_warp.validation import ValidationConfig, validate_grasps
+
+        vcfg = ValidationConfig(worlds_per_batch=a.worlds_per_batch)
 
         t = time.perf_counter()
-        validate_grasps(hand, obj0, warm.grasps.subset(np.arange(2)), device=device, progress=False)
+        validate_grasps(hand, obj0, warm.grasps.subset(np.arange(2)), device=device, progress=False,
+                        config=vcfg)
         print(f"validation warm-up (Newton compile on first use): {time.perf_counter() - t:.1f} s")
 
     hdr = (f"{'object':>8} {'batch':>7} {'grasp-steps/s':>14} {'synth s':>8} {'filter %':>9} {'valid. s':>9} "
-           f"{'validated/s':>12} {'strict %':>9} {'paper %':>8} {'peak GPU MB':>12} {'B/grasp':>8}")
-    rows = []
+           f"{'world-steps/s':>14} {'validated/s':>12} {'strict %':>9} {'paper %':>8} {'peak GPU MB':>12} {'B/grasp':>8}")
+    print(hdr)
     for name_obj in a.objects.split(","):
         obj = load_object(name_obj)
         if device.is_cuda:
@@ -76,25 +81,26 @@ def main() -> None:
         val_s = 0.0
         strict = paper = float("nan")
         n_valid = 0
+        world_steps = float("nan")
         if not a.no_validate and len(passed):
             t1 = time.perf_counter()
-            v = validate_grasps(hand, obj, g, device=device, progress=False,
+            v = validate_grasps(hand, obj, g, device=device, progress=False, config=vcfg,
                                 mask=np.isin(np.arange(len(g)), passed))
             val_s = time.perf_counter() - t1
             n_valid = int(v.sim_success_strict[passed].sum())
             strict = 100.0 * n_valid / len(passed)
             paper = 100.0 * float(v.sim_success[passed].mean())
+            # simulated (grasp, direction) worlds x solver substeps each; penetrating grasps are not simulated
+            n_sim = int(np.isfinite(v.object_displacement[passed]).sum())
+            world_steps = n_sim * 6 * (vcfg.settle_steps + vcfg.steps) * vcfg.substeps / max(val_s, 1e-9)
         frac = len(passed) / max(len(g), 1)
         scale = (len(g) * frac) / max(len(passed), 1)  # validated share extrapolates when --max-validate caps it
         per_s = (n_valid * scale) / (synth_s + val_s * scale) if not a.no_validate else float("nan")
         peak = wp.get_mempool_used_mem_high(device) / 2**20 if device.is_cuda else float("nan")
         batch = a.batch_size or (int(res.timings.get("batch", len(g))))
-        rows.append(f"{name_obj:>8} {batch:>7} {len(g) * a.steps / res.timings['optimize']:>14.0f} "
-                    f"{synth_s:>8.1f} {100 * g.passed_filter.mean():>9.1f} {val_s:>9.1f} {per_s:>12.2f} "
-                    f"{strict:>9.1f} {paper:>8.1f} {peak:>12.0f} {int(res.timings['bytes_per_grasp']):>8}")
-    print(hdr)
-    for r in rows:
-        print(r)
+        print(f"{name_obj:>8} {batch:>7} {len(g) * a.steps / res.timings['optimize']:>14.0f} "
+                    f"{synth_s:>8.1f} {100 * g.passed_filter.mean():>9.1f} {val_s:>9.1f} {world_steps:>14.0f} {per_s:>12.2f} "
+                    f"{strict:>9.1f} {paper:>8.1f} {peak:>12.0f} {int(res.timings['bytes_per_grasp']):>8}", flush=True)
 
 
 if __name__ == "__main__":
