@@ -339,7 +339,12 @@ def _manifold_from(vertices, faces, *, merge: bool):
     )
     if merge:
         mesh.merge()
-    result = manifold3d.Manifold(mesh)
+    try:
+        result = manifold3d.Manifold(mesh)
+    except Exception as exc:  # manifold3d >= 4 raises ManifoldError where 3.x returned a bad status()
+        if type(exc).__name__ != "ManifoldError":
+            raise
+        return None
     if result.status() != manifold3d.Error.NoError or result.is_empty() or result.volume() <= 0.0:
         return None
     return result
