@@ -128,6 +128,7 @@ class ValidationConfig:
     mujoco_iterations: int = 50  # MuJoCo solver iterations per substep
     mujoco_ls_iterations: int = 50  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
     xpbd_iterations: int = 8  # XPBD iterations per substep
+    cuda_graph: bool = True  # CUDA: capture the whole simulation loop once and replay it for every batch of worlds
 
     def __post_init__(self):
         if isinstance(self.settle_steps, bool) or int(self.settle_steps) != self.settle_steps or self.settle_steps < 0:
@@ -362,6 +363,8 @@ class _Runner:
         self.displacement = wp.zeros(W, dtype=float, device=device)
         self.rotation = wp.zeros(W, dtype=float, device=device)
         self.distance = wp.zeros(W, dtype=float, device=device)
+        self._graph = None  # CUDA graph of the simulation loop: None until captured, False if capture failed
+        self._final_state = None
 
     def chunks(self, idx: np.ndarray):
         """``idx`` in chunks that fill one batch of worlds (6 directions per grasp)."""
@@ -458,10 +461,40 @@ class _Runner:
         self.initial_q.assign(s0.body_q.numpy()[lay.object_body::lay.bodies_per_world])
         if isinstance(self.solver, newton.solvers.SolverMuJoCo):
             self.solver.reset(s0, flags=0)
-        h = cfg.dt / cfg.substeps
         k = _kernels()
+        if self.device.is_cuda and cfg.cuda_graph and self._graph is not False:
+            if self._graph is None:
+                self._graph = self._capture_loop()
+            if self._graph is not False:
+                wp.capture_launch(self._graph)
+                final = self._final_state
+            else:
+                final = self._simulation_loop()
+        else:
+            final = self._simulation_loop()
+        s0 = final
+        wp.launch(k.object_motion, dim=W, inputs=[s0.body_q, self.initial_q, self.com, lay.bodies_per_world,
+                                                  lay.object_body], outputs=[self.displacement, self.rotation],
+                  device=self.device)
+        reach = cfg.touch_distance + 0.01  # farther samples need no exact distance
+        self.distance.fill_(reach)
+        wp.launch(k.hand_object_distance, dim=(W, len(self.s_link)),
+                  inputs=[s0.body_q, lay.bodies_per_world, lay.object_body, self.sample_body, self.sample_point,
+                          self.mesh.id, reach, self.winding], outputs=[self.distance], device=self.device)
+        return self.displacement.numpy(), self.rotation.numpy(), self.distance.numpy()
+
+    def _simulation_loop(self):
+        """Launch the settle-and-gravity steps on ``state_0``/``state_1``; return the state holding the last step.
+
+        The launch sequence and the buffers it touches are the same for every batch of worlds (per-batch values
+        live in device arrays set before the loop), which is what lets CUDA replay one captured graph.
+        """
+        cfg, W, lay = self.config, self.world_count, self.layout
+        k = _kernels()
+        h = cfg.dt / cfg.substeps
         settle = cfg.settle_steps
         ramp = max(settle // 2, 1)
+        s0, s1 = self.state_0, self.state_1
         for step in range(settle + cfg.steps):
             if step <= ramp:  # close the hand: targets from the grasp's joints to the pre-squeeze
                 wp.launch(k.lerp_targets, dim=len(self.target_start),
@@ -476,16 +509,17 @@ class _Runner:
                     self.pipeline.collide(s0, self.contacts)
                 self.solver.step(s0, s1, self.control, self.contacts, h)
                 s0, s1 = s1, s0
-        self.state_0, self.state_1 = s0, s1
-        wp.launch(k.object_motion, dim=W, inputs=[s0.body_q, self.initial_q, self.com, lay.bodies_per_world,
-                                                  lay.object_body], outputs=[self.displacement, self.rotation],
-                  device=self.device)
-        reach = cfg.touch_distance + 0.01  # farther samples need no exact distance
-        self.distance.fill_(reach)
-        wp.launch(k.hand_object_distance, dim=(W, len(self.s_link)),
-                  inputs=[s0.body_q, lay.bodies_per_world, lay.object_body, self.sample_body, self.sample_point,
-                          self.mesh.id, reach, self.winding], outputs=[self.distance], device=self.device)
-        return self.displacement.numpy(), self.rotation.numpy(), self.distance.numpy()
+        return s0
+
+    def _capture_loop(self):
+        """The simulation loop as a CUDA graph, or False when the solver cannot be captured (it then runs live)."""
+        try:
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._final_state = self._simulation_loop()
+            return cap.graph
+        except Exception as exc:  # a solver that synchronizes with the host inside its step cannot be captured
+            log.warning("validation: CUDA graph capture failed (%s); stepping without a graph", exc)
+            return False
 
 
 def _kernels():

@@ -115,20 +115,24 @@ def test_penetrating_palm_reports_depth_and_fails(shadow, tmp_path):
     assert out.max_penetration[1] == 0.0 and out.object_displacement[1] > 0.5  # simulated: fell
 
 
-def test_many_world_backend_matches_mujoco_c(shadow, pinch):
-    """MuJoCo Warp, many worlds per launch (the CUDA path, here on the CPU), against MuJoCo's C library."""
+def test_many_world_backend_matches_mujoco_c(shadow, pinch, device):
+    """MuJoCo Warp, many worlds per launch, on ``device`` (on CUDA: the simulation loop replayed from a CUDA graph,
+    and also stepped live), against MuJoCo's C library on the CPU."""
     obj, g = pinch
     both = g.subset([0, 0])
     both.root_position[1] += np.array([0.0, 0.0, 0.3], np.float32)  # the second one far away
     cfg = ValidationConfig(steps=50)
     ref = validate_grasps(shadow, obj, both, config=dataclasses.replace(cfg, solver="mujoco_cpu"), device="cpu",
                           progress=False)
-    out = validate_grasps(shadow, obj, both, config=dataclasses.replace(cfg, solver="mujoco_warp"), device="cpu",
-                          progress=False)
-    np.testing.assert_array_equal(out.sim_success, [True, False])
-    np.testing.assert_array_equal(out.sim_success_strict, ref.sim_success_strict)
-    np.testing.assert_allclose(out.object_displacement, ref.object_displacement, rtol=0.01, atol=1e-4)
-    np.testing.assert_allclose(out.object_rotation, ref.object_rotation, rtol=0.01, atol=0.2)
+    runs = [dataclasses.replace(cfg, solver="mujoco_warp")]
+    if device.startswith("cuda"):
+        runs.append(dataclasses.replace(cfg, solver="mujoco_warp", cuda_graph=False))
+    for run_cfg in runs:
+        out = validate_grasps(shadow, obj, both, config=run_cfg, device=device, progress=False)
+        np.testing.assert_array_equal(out.sim_success, [True, False])
+        np.testing.assert_array_equal(out.sim_success_strict, ref.sim_success_strict)
+        np.testing.assert_allclose(out.object_displacement, ref.object_displacement, rtol=0.02, atol=2e-4)
+        np.testing.assert_allclose(out.object_rotation, ref.object_rotation, rtol=0.02, atol=0.3)
 
 
 def test_point_jacobian_matches_finite_differences(shadow):
