@@ -71,7 +71,7 @@ import warp as wp
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import HandModel
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, wxyz_to_matrix
-from dgn_warp.validation_scene import (SceneParams, build_model, hand_surface_samples, presqueeze_targets)
+from dgn_warp.validation_scene import SceneParams, build_model, hand_surface_samples, presqueeze_targets_batched
 
 log = logging.getLogger(__name__)
 
@@ -379,10 +379,8 @@ class _Runner:
         from dgn_warp.kernels.object_sdf import object_sdf_points
 
         hand, G, P = self.hand, len(joints), len(self.s_link)
-        pts_palm = np.empty((G, P, 3))
-        for g in range(G):
-            R, p = link_transforms(hand, joints[g])
-            pts_palm[g] = np.einsum("pij,pj->pi", R[self.s_link], self.s_point) + p[self.s_link]
+        R, p = link_transforms(hand, joints)  # (G, L, 3, 3), (G, L, 3)
+        pts_palm = np.einsum("gpij,pj->gpi", R[:, self.s_link], self.s_point) + p[:, self.s_link]
         pts_obj = np.einsum("gij,gpj->gpi", R_root, pts_palm) + t_root[:, None, :]
         q = wp.array(pts_obj.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=self.device)
         dist = wp.zeros(G * P, dtype=float, device=self.device)
@@ -392,19 +390,15 @@ class _Runner:
                   device=self.device)
         dist = dist.numpy().reshape(G, P)
         nrm = nrm.numpy().reshape(G, P, 3)
-        targets = np.empty_like(joints)
-        for g in range(G):
-            links, points, normals = [], [], []
-            for link in np.unique(self.s_link):
-                sel = np.flatnonzero(self.s_link == link)
-                k = sel[np.argmin(dist[g, sel])]
-                if dist[g, k] <= self.config.contact_threshold:
-                    links.append(link)
-                    points.append(self.s_point[k])
-                    normals.append(R_root[g].T @ nrm[g, k])  # object frame -> palm frame
-            targets[g] = presqueeze_targets(hand, joints[g], np.array(links, dtype=np.int32), np.array(points),
-                                            np.array(normals), self.config.squeeze_depth)
-        return targets
+        # per link, the closest of its samples in each grasp; the link touches when that one is within the threshold
+        links = np.unique(self.s_link)
+        ar = np.arange(G)
+        closest = np.stack([np.flatnonzero(self.s_link == link)[np.argmin(dist[:, self.s_link == link], axis=1)]
+                            for link in links], 1)  # (G, C) sample indices
+        touching = dist[ar[:, None], closest] <= self.config.contact_threshold
+        points = self.s_point[closest]  # (G, C, 3) link frame
+        normals = np.einsum("gji,gcj->gci", R_root, nrm[ar[:, None], closest])  # object frame -> palm frame
+        return presqueeze_targets_batched(hand, joints, touching, links, points, normals, self.config.squeeze_depth)
 
     def run(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray) -> RunResult:
         """Simulate G grasps (palm rotation (G, 3, 3) and position (G, 3) in the object frame, joints (G, J))."""

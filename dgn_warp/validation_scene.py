@@ -107,40 +107,65 @@ def point_jacobian(hand: HandModel, joints: np.ndarray, link: int, point: np.nda
 
     Every joint on the chain from the root to ``link`` contributes ``axis_world x (x - anchor_world)``.
     """
-    R, p = link_transforms(hand, joints)
-    x = R[link] @ point + p[link]
-    J = np.zeros((3, hand.num_joints))
+    R, p = link_transforms(hand, np.asarray(joints, np.float64)[None])
+    return _point_jacobians(hand, R, p, link, np.asarray(point, np.float64)[None])[0]
+
+
+def _point_jacobians(hand: HandModel, R: np.ndarray, p: np.ndarray, link: int, points: np.ndarray) -> np.ndarray:
+    """(G, 3, J) point Jacobians of ``points`` (G, 3) on ``link``, given link transforms R (G, L, 3, 3), p (G, L, 3)."""
+    x = np.einsum("gij,gj->gi", R[:, link], points) + p[:, link]
+    J = np.zeros((len(points), 3, hand.num_joints))
     i = link
     while i > 0:
         j = hand.link_joint[i]
         if j >= 0:
-            axis_w = R[i] @ hand.joint_axis[j]
-            anchor_w = R[i] @ hand.joint_pos[j] + p[i]
-            J[:, j] = np.cross(axis_w, x - anchor_w)
+            axis_w = R[:, i] @ np.asarray(hand.joint_axis[j], np.float64)
+            anchor_w = R[:, i] @ np.asarray(hand.joint_pos[j], np.float64) + p[:, i]
+            J[:, :, j] = np.cross(axis_w, x - anchor_w)
         i = hand.link_parent[i]
     return J
 
 
 def presqueeze_targets(hand: HandModel, joints: np.ndarray, contact_links: np.ndarray, contact_points: np.ndarray,
                        contact_normals: np.ndarray, depth: float) -> np.ndarray:
-    """PD targets (J,) [rad]: one least-squares Jacobian step that moves each contacting link's contact point
-    ``depth`` [m] further into the object along the object's outward normal.
+    """PD targets (J,) [rad] for one grasp: see :func:`presqueeze_targets_batched`.
 
     ``contact_links`` (C,), ``contact_points`` (C, 3) [m] in the link frames, ``contact_normals`` (C, 3) the object's
-    outward unit normals in the palm frame. Row c of the system is ``n_c . (J_c dq) = -depth``; the minimum-norm
-    solution only moves joints on the contacting chains (rows of links without joints, such as the palm, are
-    dropped). The result is clipped to the joint limits.
+    outward unit normals in the palm frame.
+    """
+    C = len(contact_links)
+    return presqueeze_targets_batched(hand, np.asarray(joints, np.float64)[None], np.ones((1, C), bool),
+                                      np.asarray(contact_links, np.int64).reshape(C),
+                                      np.asarray(contact_points, np.float64).reshape(1, C, 3),
+                                      np.asarray(contact_normals, np.float64).reshape(1, C, 3), depth)[0]
+
+
+def presqueeze_targets_batched(hand: HandModel, joints: np.ndarray, contact_mask: np.ndarray,
+                               contact_links: np.ndarray, contact_points: np.ndarray, contact_normals: np.ndarray,
+                               depth: float) -> np.ndarray:
+    """PD targets (G, J) [rad]: per grasp, one least-squares Jacobian step that moves each contacting link's contact
+    point ``depth`` [m] further into the object along the object's outward normal.
+
+    ``joints`` (G, J) [rad]; ``contact_links`` (C,) candidate links; ``contact_mask`` (G, C) which of them touch in
+    each grasp; ``contact_points`` (G, C, 3) [m] in the link frames; ``contact_normals`` (G, C, 3) the object's
+    outward unit normals in the palm frame. Row c of grasp g's system is ``n_c . (J_c dq) = -depth``; the minimum-norm
+    solution only moves joints on the contacting chains. Rows of links without joints (such as the palm) and of
+    links not touching are zero, which leaves the minimum-norm solution unchanged. The result is clipped to the
+    joint limits. Vectorized over grasps: the per-grasp solve is one batched pseudo-inverse.
     """
     q = np.asarray(joints, dtype=np.float64)
-    rows = []
-    for link, point, normal in zip(contact_links, contact_points, contact_normals):
-        row = np.asarray(normal, dtype=np.float64) @ point_jacobian(hand, q, int(link), point)
-        if np.linalg.norm(row) > 1e-9:
-            rows.append(row)
-    if not rows:
+    G, C = q.shape[0], len(contact_links)
+    if C == 0:
         return np.clip(q, hand.joint_lower, hand.joint_upper)
-    A = np.stack(rows)
-    dq = np.linalg.lstsq(A, np.full(len(rows), -depth), rcond=None)[0]
+    R, p = link_transforms(hand, q)
+    A = np.zeros((G, C, hand.num_joints))
+    for c, link in enumerate(contact_links):
+        Jc = _point_jacobians(hand, R, p, int(link), contact_points[:, c])
+        A[:, c] = np.einsum("gi,gij->gj", contact_normals[:, c], Jc)
+    live = contact_mask & (np.linalg.norm(A, axis=2) > 1e-9)
+    A = np.where(live[:, :, None], A, 0.0)
+    b = np.where(live, -depth, 0.0)
+    dq = np.einsum("gjc,gc->gj", np.linalg.pinv(A), b)
     return np.clip(q + dq, hand.joint_lower, hand.joint_upper)
 
 

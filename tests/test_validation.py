@@ -211,3 +211,26 @@ def test_config_and_solver_choice():
     assert resolve_solver(cfg, "cpu", 20) == (ValidationSolver.MUJOCO_WARP, 6 * 20)
     assert resolve_solver(cfg, "cpu", 1000) == (ValidationSolver.MUJOCO_WARP, 6 * 64)
     assert resolve_solver(dataclasses.replace(cfg, worlds_per_batch=7), "cpu", 1000)[1] == 6
+
+
+def test_batched_presqueeze_matches_per_grasp_least_squares(shadow):
+    """The vectorized pre-squeeze (one batched pseudo-inverse) against a per-grasp lstsq of the contacting rows."""
+    from dgn_warp.validation_scene import presqueeze_targets_batched
+
+    rng = np.random.default_rng(3)
+    G, links = 6, np.array([0, 3, 4, 8, 12, 22])
+    lo, hi = shadow.joint_lower, shadow.joint_upper
+    q = lo + (hi - lo) * rng.uniform(0.2, 0.8, (G, shadow.num_joints))
+    mask = rng.uniform(size=(G, len(links))) < 0.6
+    mask[0] = False  # a grasp with no contact keeps its joints
+    pts = rng.normal(scale=0.005, size=(G, len(links), 3))
+    nrm = rng.normal(size=(G, len(links), 3))
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    out = presqueeze_targets_batched(shadow, q, mask, links, pts, nrm, 0.001)
+    for g in range(G):
+        rows = [nrm[g, c] @ point_jacobian(shadow, q[g], int(links[c]), pts[g, c]) for c in np.flatnonzero(mask[g])]
+        rows = [r for r in rows if np.linalg.norm(r) > 1e-9]
+        dq = np.linalg.lstsq(np.array(rows), np.full(len(rows), -0.001), rcond=None)[0] if rows else 0.0
+        np.testing.assert_allclose(out[g], np.clip(q[g] + dq, lo, hi), atol=1e-10)
+        if rows:  # the step does what it is for: each contacting row moves by -depth (where no limit clips it)
+            assert not np.allclose(out[g], q[g])
