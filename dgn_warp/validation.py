@@ -409,19 +409,19 @@ class _Runner:
         p_obj = -np.einsum("gij,gj->gi", R_obj, t_root)
         quat_obj = matrix_to_quat(R_obj)  # xyzw
         grav = self.config.gravity * np.einsum("gji,dj->gdi", R_root, GRAVITY_DIRECTIONS)  # R_root^T g_d
-        pairs = [(g, d) for g in range(G) for d in range(6)]
-        disp = np.full((G, 6), np.inf)
-        rot = np.full((G, 6), np.inf)
-        dist = np.full((G, 6), np.inf)
+        gi_all = np.repeat(np.arange(G), 6)  # world order: grasp-major, then the 6 directions
+        di_all = np.tile(np.arange(6), G)
+        flat = np.full((3, G * 6), np.inf)  # displacement, rotation, distance per (grasp, direction)
         W = self.world_count
-        for s in range(0, len(pairs), W):
-            batch = pairs[s:s + W]
-            fill = batch + [batch[-1]] * (W - len(batch))  # pad: repeat the last world, ignore it
-            gi = np.array([g for g, _ in fill])
-            di = np.array([d for _, d in fill])
+        for s in range(0, G * 6, W):
+            n = min(W, G * 6 - s)
+            pad = np.full(W - n, s + n - 1)  # pad: repeat the last world, ignore it
+            sel = np.concatenate([np.arange(s, s + n), pad])
+            gi, di = gi_all[sel], di_all[sel]
             res = self._simulate(p_obj[gi], quat_obj[gi], joints[gi], targets[gi], grav[gi, di])
-            for w, (g, d) in enumerate(batch):
-                disp[g, d], rot[g, d], dist[g, d] = res[0][w], res[1][w], res[2][w]
+            for k in range(3):
+                flat[k, s:s + n] = res[k][:n]
+        disp, rot, dist = (f.reshape(G, 6) for f in flat)
         return RunResult(displacement=disp, rotation=rot, distance=dist, targets=targets)
 
     # -- the simulation of one batch of worlds
