@@ -22,14 +22,16 @@ stage() {  # stage NAME SECONDS CMD...: run with a time limit, log to $OUT/NAME.
 for what in "${@:-all}"; do
   case $what in
     cpu)  # CPU baseline of the same machine, in the background (Warp's CPU backend uses one core per process)
-      ( stage cpu_e2e 560 python3 benchmarks/end_to_end.py --device cpu ${CPU_ARGS:---objects mug --num 64 --steps 6000} \
-        >/dev/null ) & ;;
+      ( stage cpu_tp 120 python3 benchmarks/synthesis_throughput.py --device cpu --batches 64 --steps 30 --warmup 50 \
+          --no-cold >/dev/null
+        stage cpu_e2e 540 python3 benchmarks/end_to_end.py --device cpu ${CPU_ARGS:---objects mug --num 64 --steps 6000} \
+          >/dev/null ) & ;;
     tests)
-      stage tests "${TESTS_LIMIT:-300}" python3 -m pytest -q -x -p no:cacheprovider tests/test_kinematics.py \
+      stage tests "${TESTS_LIMIT:-300}" python3 -m pytest -q -p no:cacheprovider tests/test_kinematics.py \
         tests/test_energy.py tests/test_synthesis.py tests/test_validation.py -k "${TESTS_K:-cuda}" ;;
     bench)
-      stage throughput 200 python3 benchmarks/synthesis_throughput.py --device cuda --batches 1024,4096,16384,65536 \
-        --steps 100 --warmup 200 ;;
+      stage throughput 200 python3 benchmarks/synthesis_throughput.py --device cuda --batches 4096,16384,65536 \
+        --steps 50 --warmup 100 --no-cold ;;
     e2e)
       stage e2e "${E2E_LIMIT:-560}" python3 benchmarks/end_to_end.py --device cuda ${E2E_ARGS:-} ;;
   esac
