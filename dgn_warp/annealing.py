@@ -84,7 +84,7 @@ class Annealer:
         tape = self.tape
         tape.reset()
         with tape:
-            e = self.energy.forward(self.pose_prop, self.contacts_prop)
+            e = self.energy.forward(self.pose_prop, self.contacts_prop, tape)
         tape.zero()
         tape.backward(grads={e: self.energy.ones})
 

@@ -94,8 +94,12 @@ class GraspEnergy:
         self.bury_reach = 0.05  # [m] hand spheres buried deeper than this are left to the reverse term
         self._accumulated = (self.force_sum, self.torque_sum, self.E_dis, self.E_pen, self.E_spen, self.E_joints)
 
-    def forward(self, pose: wp.array, contact_idx: wp.array) -> wp.array:
-        """Energy (n_grasp,) of ``pose`` (n_grasp, 9 + J) with contacts ``contact_idx`` (n_grasp, n_contact)."""
+    def forward(self, pose: wp.array, contact_idx: wp.array, tape: wp.Tape | None = None) -> wp.array:
+        """Energy (n_grasp,) of ``pose`` (n_grasp, 9 + J) with contacts ``contact_idx`` (n_grasp, n_contact).
+
+        To differentiate, call it inside ``with tape:`` and pass that ``tape``: the fused penetration kernels record
+        their hand-written adjoints on it (Warp has no public way to find the tape being recorded).
+        """
         h, n, dev = self.hand, self.n_grasp, self.device
         for a in self._accumulated:
             a.zero_()
@@ -114,13 +118,13 @@ class GraspEnergy:
                   outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum, self.E_dis])
         wp.launch(K.force_closure, dim=n, device=dev, inputs=[self.force_sum, self.torque_sum], outputs=[self.E_fc])
         if self.fused_penetration:
-            self._reverse_penetration_fused()
+            self._reverse_penetration_fused(tape)
         else:
             wp.launch(K.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
                       inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
                               self.obj.surface_points], outputs=[self.E_pen])
         if self.fused_penetration:
-            self._sphere_penetration_fused()
+            self._sphere_penetration_fused(tape)
         else:
             wp.launch(K.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
                       inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
@@ -140,14 +144,13 @@ class GraspEnergy:
                           w.fc, w.dis, w.pen, w.spen, w.joints], outputs=[self.energy])
         return self.energy
 
-    def _reverse_penetration_fused(self) -> None:
+    def _reverse_penetration_fused(self, tape: wp.Tape | None) -> None:
         h, n, dev = self.hand, self.n_grasp, self.device
         G = h.geom_type.shape[0]
         wp.launch(K.reverse_penetration_fused, dim=(n, G), device=dev,
                   inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
                           self.obj.surface_points], outputs=[self.E_pen, self.pen_d_rot, self.pen_d_pos],
                   record_tape=False)  # its gradient is recorded below as a function
-        tape = getattr(wp._src.context.runtime, "tape", None)  # the tape being recorded, if any
         if tape is not None:
             def backward():
                 wp.launch(K.reverse_penetration_adjoint, dim=(n, G), device=dev,
@@ -156,14 +159,13 @@ class GraspEnergy:
 
             tape.record_func(backward, arrays=[self.E_pen, self.geom_rot, self.geom_pos])
 
-    def _sphere_penetration_fused(self) -> None:
+    def _sphere_penetration_fused(self, tape: wp.Tape | None) -> None:
         h, n, dev = self.hand, self.n_grasp, self.device
         S = h.sphere_radius.shape[0]
         wp.launch(K.sphere_penetration_fused, dim=(n, S), device=dev,
                   inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
                           self.bury_reach, self.obj.winding], outputs=[self.E_pen, self.sphere_d_pos],
                   record_tape=False)
-        tape = getattr(wp._src.context.runtime, "tape", None)
         if tape is not None:
             def backward():
                 wp.launch(K.sphere_penetration_adjoint, dim=(n, S), device=dev,

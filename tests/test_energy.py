@@ -38,7 +38,7 @@ TERMS = {"E_fc": 1e-3, "E_dis": 1e-3, "E_pen": 3e-5, "E_spen": 1e-3, "E_joints":
 def _tape_gradient(E, pose, contacts, term, g):
     tape = wp.Tape()
     with tape:
-        E.forward(pose, contacts)
+        E.forward(pose, contacts, tape)
     seed = np.zeros(E.n_grasp, np.float32)
     seed[g] = 1.0
     tape.backward(grads={getattr(E, term): wp.array(seed, dtype=float, device=pose.device)})
@@ -178,7 +178,7 @@ def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
         pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
         tape = wp.Tape()
         with tape:
-            E.forward(pose, contacts)
+            E.forward(pose, contacts, tape)
         tape.backward(grads={E.E_pen: E.ones})
         out[fused] = (E.E_pen.numpy().copy(), pose.grad.numpy().copy())
     assert np.all(out[False][0] > 0)
