@@ -6,6 +6,7 @@
 #   bash benchmarks/gpu_session.sh [tests|bench|e2e|cpu|all ...]     (E2E_ARGS, CPU_ARGS, TESTS_K override)
 set -uo pipefail
 # The package maps kernels/, hands/ and stages/ into dgn_warp (setuptools package-dir); mirror that with links.
+# (pytest runs with -P: the checkout's own dgn_warp/ on sys.path would hide the mirror, and with it the mapping.)
 mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
 for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
 export PYTHONPATH=/tmp/site:/tmp/pkg:$PWD PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
@@ -27,7 +28,7 @@ for what in "${@:-all}"; do
         stage cpu_e2e 540 python3 benchmarks/end_to_end.py --device cpu ${CPU_ARGS:---objects mug --num 64 --steps 6000} \
           >/dev/null ) & ;;
     tests)
-      stage tests "${TESTS_LIMIT:-300}" python3 -m pytest -q -p no:cacheprovider tests/test_kinematics.py \
+      stage tests "${TESTS_LIMIT:-300}" python3 -P -m pytest -q -p no:cacheprovider tests/test_kinematics.py \
         tests/test_energy.py tests/test_synthesis.py tests/test_validation.py -k "${TESTS_K:-cuda}" ;;
     bench)
       stage throughput 200 python3 benchmarks/synthesis_throughput.py --device cuda --batches 4096,16384,65536 \

@@ -51,17 +51,27 @@ def main() -> None:
 
     cold = None if a.no_cold else cold_compile_seconds(a.device)
     device = wp.get_device(a.device)
+    t = time.perf_counter()
     compile_kernels(device)
+    print(f"kernel load/compile: {time.perf_counter() - t:.1f} s", flush=True)
     hand = load_hand("shadow", visuals=False)
     obj = load_object(a.object)
     obj_arrays = ObjectArrays(obj.vertices, obj.faces, sample_surface_points(obj, 2000), device)
     hand_arrays = HandArrays.upload(hand, device)
-    rows = []
+    name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
+    print(f"device: {name}   object: {a.object}   warm-up steps: {a.warmup}   timed steps: {a.steps}")
+    if cold is not None:
+        print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
+    base = None
     for n in [int(b) for b in a.batches.split(",")]:
         energy = GraspEnergy(hand_arrays, obj_arrays, n)
         opt = Annealer(energy, AnnealingConfig(steps=6000))
         opt.reset(initial_poses(hand, obj.vertices, obj.faces, n),
                   np.random.default_rng(0).integers(0, len(hand.contact_link), (n, 4)))
+        t = time.perf_counter()
+        opt.step()  # on CUDA: graph capture
+        wp.synchronize_device(device)
+        first = time.perf_counter() - t
         for _ in range(a.warmup):
             opt.step()
         wp.synchronize_device(device)
@@ -70,15 +80,10 @@ def main() -> None:
             opt.step()
         wp.synchronize_device(device)
         dt = (time.perf_counter() - t) / a.steps
-        rows.append((n, dt))
-    base = rows[0][1] / rows[0][0]  # seconds per grasp-step at the smallest batch
-    name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
-    print(f"device: {name}   object: {a.object}   warm-up steps: {a.warmup}   timed steps: {a.steps}")
-    if cold is not None:
-        print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
-    print(f"{'batch':>6} {'ms/step':>9} {'grasp-steps/s':>14} {'vs batch ' + str(rows[0][0]):>12}")
-    for n, dt in rows:
-        print(f"{n:>6} {dt * 1000:>9.2f} {n / dt:>14.0f} {base / (dt / n):>11.2f}x")
+        if base is None:
+            base = (n, dt / n)  # seconds per grasp-step at the first batch
+            print(f"{'batch':>6} {'first step s':>13} {'ms/step':>9} {'grasp-steps/s':>14} {'vs batch ' + str(n):>12}")
+        print(f"{n:>6} {first:>13.2f} {dt * 1000:>9.2f} {n / dt:>14.0f} {base[1] / (dt / n):>11.2f}x", flush=True)
 
 
 if __name__ == "__main__":
