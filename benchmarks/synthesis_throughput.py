@@ -45,8 +45,9 @@ def main() -> None:
     from dgn_warp.energy import GraspEnergy, ObjectArrays
     from dgn_warp.hand_arrays import HandArrays
     from dgn_warp.hands import load_hand
-    from dgn_warp.initialization import initial_poses
+    from dgn_warp.initialization import PalmAnchors, initial_poses
     from dgn_warp.objects import load_object, sample_surface_points
+    from dgn_warp.random_streams import GraspKeys, Stream
     from dgn_warp.warmup import compile_kernels
 
     cold = None if a.no_cold else cold_compile_seconds(a.device)
@@ -60,8 +61,9 @@ def main() -> None:
     for n in [int(b) for b in a.batches.split(",")]:
         energy = GraspEnergy(hand_arrays, obj_arrays, n)
         opt = Annealer(energy, AnnealingConfig(steps=6000))
-        opt.reset(initial_poses(hand, obj.vertices, obj.faces, n),
-                  np.random.default_rng(0).integers(0, len(hand.contact_link), (n, 4)))
+        keys = GraspKeys.of(0, np.arange(n))
+        opt.reset(initial_poses(hand, PalmAnchors.build(obj.vertices, obj.faces, n, seed=0), keys),
+                  keys.integers(Stream.INITIAL_CONTACTS, 4, len(hand.contact_link)), keys)
         for _ in range(a.warmup):
             opt.step()
         wp.synchronize_device(device)

@@ -14,6 +14,7 @@ import warp as wp
 
 from dgn_warp.energy import GraspEnergy
 from dgn_warp.kernels import annealing as K
+from dgn_warp.random_streams import GraspKeys, Stream
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -47,12 +48,16 @@ class AnnealingConfig:
 
 
 class Annealer:
-    """Optimizes ``energy.n_grasp`` poses in place."""
+    """Optimizes ``energy.n_grasp`` poses in place.
 
-    def __init__(self, energy: GraspEnergy, config: AnnealingConfig, seed: int = 0):
+    The random draws of contact resampling and acceptance come from each grasp's keyed streams (set by
+    :meth:`reset`), so one Annealer can be reused for batch after batch and a grasp's trajectory does not depend
+    on the batch it is in.
+    """
+
+    def __init__(self, energy: GraspEnergy, config: AnnealingConfig):
         self.energy = energy
         self.config = config
-        self.seed = int(seed) % (2**30)
         n, dev = energy.n_grasp, energy.device
         D = energy.hand.hand.pose_dim
         nc = config.n_contact
@@ -64,14 +69,19 @@ class Annealer:
         self.contacts_prop = wp.zeros((n, nc), dtype=int, device=dev)
         self.current_energy = wp.zeros(n, dtype=float, device=dev)
         self.accepted = wp.zeros(n, dtype=int, device=dev)
+        self.resample_seed = wp.zeros(n, dtype=int, device=dev)
+        self.accept_seed = wp.zeros(n, dtype=int, device=dev)
         self.step_counter = wp.zeros(1, dtype=int, device=dev)
         self.tape = wp.Tape()
         self._graph = None
 
-    def reset(self, pose: np.ndarray, contacts: np.ndarray) -> None:
-        """Load initial poses (n, D) and contact indices (n, n_contact); evaluate their energy and gradient."""
+    def reset(self, pose: np.ndarray, contacts: np.ndarray, keys: GraspKeys) -> None:
+        """Load initial poses (n, D), contact indices (n, n_contact) and the grasps' keys; evaluate the energy
+        and gradient of the initial poses."""
         self.pose.assign(pose.astype(np.float32))
         self.contacts.assign(contacts.astype(np.int32))
+        self.resample_seed.assign(keys.kernel_seed(Stream.CONTACT_RESAMPLING))
+        self.accept_seed.assign(keys.kernel_seed(Stream.METROPOLIS))
         self.ema.zero_()
         self.step_counter.zero_()
         wp.copy(self.pose_prop, self.pose)
@@ -98,12 +108,12 @@ class Annealer:
                   outputs=[self.pose_prop])
         p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
         wp.launch(K.resample_contacts, dim=(n, c.n_contact), device=dev,
-                  inputs=[self.contacts, self.step_counter, self.seed, c.resample_probability, p_end, c.steps,
+                  inputs=[self.contacts, self.step_counter, self.resample_seed, c.resample_probability, p_end, c.steps,
                           e.hand.cand_link.shape[0]], outputs=[self.contacts_prop])
         self._evaluate_proposal()
         wp.launch(K.metropolis_accept, dim=n, device=dev,
                   inputs=[self.current_energy, e.energy, self.pose, self.pose_prop, self.grad, self.pose_prop.grad,
-                          self.contacts, self.contacts_prop, self.step_counter, self.seed, c.temperature,
+                          self.contacts, self.contacts_prop, self.step_counter, self.accept_seed, c.temperature,
                           c.temperature_decay, t_int], outputs=[self.accepted])
         wp.launch(K.advance, dim=1, device=dev, inputs=[self.step_counter])
 

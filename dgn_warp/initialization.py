@@ -13,6 +13,7 @@ import numpy as np
 
 from dgn_warp.hands import HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.random_streams import GraspKeys, Stream
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -27,7 +28,7 @@ class InitConfig:
     backoff: tuple[float, float] = (0.005, 0.025)  # [m] gap between hull and the hand's front, uniform in range
     cone_half_angle: float = math.pi / 6  # [rad] jitter of the approach direction about the inward hull normal
     joint_jitter: float = 0.1  # truncated-normal sigma as a fraction of each joint's range
-    hull_samples: int = 4000  # hull surface samples the palm anchors are spread over
+    hull_samples: int = 4000  # hull surface samples the palm anchors are spread over (and their period)
 
 
 def hand_reach(hand: HandModel) -> float:
@@ -77,43 +78,74 @@ def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3)[None] + s * k + (1 - c) * (k @ k)
 
 
-def initial_poses(hand: HandModel, object_vertices: np.ndarray, object_faces: np.ndarray, n: int,
-                  config: InitConfig = InitConfig(), seed: int = 0) -> np.ndarray:
-    """(n, 9 + J) float32 initial pose vectors [m, 6D rotation, rad]."""
-    import trimesh
+@dataclasses.dataclass(frozen=True)
+class PalmAnchors:
+    """Where palms start on one object: points on its convex hull in farthest-point order, with outward normals.
 
-    from dgn_warp.hands.generate import farthest_point_sampling
+    Grasp i starts at anchor ``i mod hull_samples``. Farthest-point order is greedy, so its first k points do not
+    depend on how many more are computed: the first grasps of a job are spread over the object as well as all of
+    them, and a grasp's anchor depends only on its index, never on the batch it is optimized in.
+    """
 
-    rng = np.random.default_rng(seed)
-    hull = trimesh.Trimesh(object_vertices, object_faces, process=False).convex_hull
-    samples, face = trimesh.sample.sample_surface(hull, max(config.hull_samples, n), seed=int(rng.integers(2**31)))
-    pick = farthest_point_sampling(samples, n, seed=int(rng.integers(2**31)))
-    if len(pick) < n:
-        pick = rng.choice(len(samples), n)
-    anchor = samples[pick]
-    normal = hull.face_normals[face[pick]]  # outward
+    points: np.ndarray  # (K, 3) float64 [m], K = min(needed, hull_samples)
+    normals: np.ndarray  # (K, 3) float64, outward unit normals of the hull faces the points lie on
+    hull_samples: int  # the period of the anchor sequence
+
+    @classmethod
+    def build(cls, object_vertices: np.ndarray, object_faces: np.ndarray, count: int, *, seed: int,
+              config: InitConfig = InitConfig()) -> "PalmAnchors":
+        """Anchors for grasps 0..count-1; ``seed`` seeds the hull sampling and the farthest-point start."""
+        import trimesh
+
+        from dgn_warp.hands.generate import farthest_point_sampling
+
+        rng = np.random.default_rng(seed)
+        hull = trimesh.Trimesh(object_vertices, object_faces, process=False).convex_hull
+        samples, face = trimesh.sample.sample_surface(hull, config.hull_samples, seed=int(rng.integers(2**31)))
+        order = farthest_point_sampling(samples, min(count, config.hull_samples), seed=int(rng.integers(2**31)))
+        return cls(points=np.asarray(samples[order], dtype=np.float64),
+                   normals=np.asarray(hull.face_normals[face[order]], dtype=np.float64),
+                   hull_samples=int(config.hull_samples))
+
+    def take(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Anchor points (n, 3) and outward normals (n, 3) of the grasps with these indices."""
+        k = np.asarray(index, dtype=np.int64) % self.hull_samples
+        if k.size and k.max() >= len(self.points):
+            raise ValueError(f"anchors were built for {len(self.points)} grasps, grasp {int(k.max())} asked for")
+        return self.points[k], self.normals[k]
+
+
+def initial_poses(hand: HandModel, anchors: PalmAnchors, keys: GraspKeys,
+                  config: InitConfig = InitConfig()) -> np.ndarray:
+    """(n, 9 + J) float32 initial pose vectors [m, 6D rotation, rad] of the grasps ``keys`` names.
+
+    Every random choice of grasp i is drawn from its own keyed streams, so its pose does not depend on which
+    other grasps are initialized with it.
+    """
+    anchor, normal = anchors.take(keys.index)
+    u = keys.uniform(Stream.INITIAL_POSE_UNIFORM, 3)
+    z = keys.normal(Stream.INITIAL_POSE_NORMAL, 3 + hand.num_joints)
 
     # approach direction: inward normal jittered uniformly within the cone's solid angle
-    cos_t = 1 - rng.uniform(0, 1, n) * (1 - math.cos(config.cone_half_angle))
+    cos_t = 1 - u[:, 0] * (1 - math.cos(config.cone_half_angle))
     theta = np.arccos(cos_t)
-    perp = np.cross(normal, rng.normal(size=(n, 3)))
+    perp = np.cross(normal, z[:, :3])
     perp /= np.linalg.norm(perp, axis=1, keepdims=True)
     approach = np.einsum("nij,nj->ni", _axis_angle(perp, theta), -normal)
 
     R = _rotation_aligning(hand.palm_normal, approach)
-    roll = _axis_angle(approach, rng.uniform(0, 2 * np.pi, n))
+    roll = _axis_angle(approach, u[:, 1] * (2 * np.pi))
     R = roll @ R
 
-    gap = rng.uniform(config.backoff[0], config.backoff[1], n)
+    gap = config.backoff[0] + u[:, 2] * (config.backoff[1] - config.backoff[0])
     back = hand_reach(hand) + gap
     palm_centre = anchor - approach * back[:, None]
     root = palm_centre - np.einsum("nij,j->ni", R, hand.palm_center)
 
     lo, hi = hand.joint_lower, hand.joint_upper
     sigma = config.joint_jitter * (hi - lo)
-    z = rng.normal(size=(n, hand.num_joints))
-    z = np.clip(z, -2, 2)  # truncate the normal at two sigma
-    joints = np.clip(hand.canonical_joints + z * sigma, lo, hi)
+    jitter = np.clip(z[:, 3:], -2, 2)  # truncate the normal at two sigma
+    joints = np.clip(hand.canonical_joints + jitter * sigma, lo, hi)
 
     pose = np.concatenate([root, R[:, :, 0], R[:, :, 1], joints], axis=1)
     return pose.astype(np.float32)

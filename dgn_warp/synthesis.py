@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 
 import numpy as np
@@ -16,7 +17,8 @@ from dgn_warp.grasps import ENERGY_TERMS, GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
 from dgn_warp.hands.kinematics import matrix_to_wxyz
-from dgn_warp.initialization import initial_poses, pose_to_root
+from dgn_warp.initialization import PalmAnchors, initial_poses, pose_to_root
+from dgn_warp.random_streams import GraspKeys, Stream, job_key, job_stream_seed
 
 
 @dataclasses.dataclass
@@ -73,12 +75,19 @@ def auto_batch_size(n_total: int, per_grasp: int, device) -> int:
     return max(1, min(n_total, fit, 131072))
 
 
+def object_code(obj) -> str:
+    """The name an object's grasps are keyed by: its file name without the extension, or the built-in name."""
+    return os.path.splitext(obj.name)[0] or obj.name
+
+
 def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig(), *, device=None,
-               progress: bool = True) -> SynthesisResult:
+               progress: bool = True, code: str | None = None) -> SynthesisResult:
     """Synthesize ``config.num_grasps`` grasps of ``hand`` on ``obj`` (an :class:`~dgn_warp.objects.ObjectAsset`).
 
-    Grasps are optimized in batches of ``config.batch_size``; each batch allocates its buffers once and runs the
-    whole schedule. Returns every grasp with its energy terms and filter flag.
+    Grasp i's random streams are keyed by (``config.seed``, ``code``, ``obj.scale``, i), ``code`` defaulting to
+    :func:`object_code`; on the CPU the result is therefore bit-identical whatever ``config.batch_size`` is.
+    Grasps are optimized in batches of ``config.batch_size``; the buffers are allocated once per batch shape (at
+    most two: full batches and the last one) and reused. Returns every grasp with its energy terms and filter flag.
     """
     from dgn_warp.objects import sample_surface_points
 
@@ -88,9 +97,12 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     surface = sample_surface_points(obj, config.object_points, seed=config.seed)
     obj_arrays = ObjectArrays(obj.vertices, obj.faces, surface, device)
     hand_arrays = HandArrays.upload(hand, device)
+    n_total = int(config.num_grasps)
+    job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
+    anchors = PalmAnchors.build(obj.vertices, obj.faces, n_total, seed=job_stream_seed(job, Stream.PALM_ANCHORS),
+                                config=config.init)
     timings["setup"] = time.perf_counter() - t0
 
-    n_total = int(config.num_grasps)
     per_grasp = memory_per_grasp(hand_arrays, obj_arrays, config.annealing.n_contact)
     batch = int(config.batch_size or auto_batch_size(n_total, per_grasp, device))
     timings["bytes_per_grasp"] = float(per_grasp)
@@ -98,16 +110,19 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     ac = config.annealing
     results = []
     contact_idx, contact_pts = [], []
+    optimizers: dict[int, Annealer] = {}  # batch size -> its energy and optimizer buffers
     t_init = t_opt = t_eval = 0.0
-    rng = np.random.default_rng(config.seed)
     for b0 in range(0, n_total, batch):
         n = min(batch, n_total - b0)
         t = time.perf_counter()
-        pose0 = initial_poses(hand, obj.vertices, obj.faces, n, config.init, seed=config.seed + b0)
-        contacts0 = rng.integers(0, len(hand.contact_link), size=(n, ac.n_contact))
-        energy = GraspEnergy(hand_arrays, obj_arrays, n, ac.n_contact, config.weights)
-        opt = Annealer(energy, ac, seed=config.seed + b0)
-        opt.reset(pose0, contacts0)
+        keys = GraspKeys.of(job, np.arange(b0, b0 + n))
+        pose0 = initial_poses(hand, anchors, keys, config.init)
+        contacts0 = keys.integers(Stream.INITIAL_CONTACTS, ac.n_contact, len(hand.contact_link))
+        if n not in optimizers:
+            optimizers[n] = Annealer(GraspEnergy(hand_arrays, obj_arrays, n, ac.n_contact, config.weights), ac)
+        opt = optimizers[n]
+        energy = opt.energy
+        opt.reset(pose0, contacts0, keys)
         t_init += time.perf_counter() - t
         t = time.perf_counter()
         desc = f"synth {b0 // batch + 1}/{-(-n_total // batch)}" if n_total > batch else "synth"
@@ -128,8 +143,9 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         cdist = np.abs(energy.contact_dist.numpy()).max(axis=1)
         passed = passes_filter(terms, cdist, pen, config.filter)
         pose = opt.pose.numpy()
-        contact_idx.append(opt.contacts.numpy())
-        contact_pts.append(energy.contact_pos.numpy())
+        # copies: on the CPU .numpy() is a view of buffers the next batch overwrites
+        contact_idx.append(opt.contacts.numpy().copy())
+        contact_pts.append(energy.contact_pos.numpy().copy())
         results.append(poses_to_grasps(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
         t_eval += time.perf_counter() - t
     timings.update(init=t_init, optimize=t_opt, evaluate=t_eval)

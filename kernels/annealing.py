@@ -37,7 +37,7 @@ def rmsprop_proposal(
 def resample_contacts(
     current: wp.array2d[int],  # (n_grasp, n_contact) current contact indices
     step: wp.array[int],
-    seed: int,
+    grasp_seed: wp.array[int],  # (n_grasp,) each grasp's own seed for this stream (dgn_warp.random_streams)
     probability: float,  # chance that each index is redrawn, at step 0
     probability_end: float,  # ... at the last step; geometric in between
     num_steps: int,
@@ -45,7 +45,8 @@ def resample_contacts(
     proposal: wp.array2d[int],  # out (n_grasp, n_contact)
 ):
     g, i = wp.tid()
-    state = wp.rand_init(seed + step[0] * 1000003, g * current.shape[1] + i)
+    # keyed by the grasp, not by its place in the batch: results do not depend on how grasps are batched
+    state = wp.rand_init(grasp_seed[g], step[0] * current.shape[1] + i)
     k = current[g, i]
     frac = wp.min(float(step[0]) / float(wp.max(num_steps - 1, 1)), 1.0)
     p = probability * wp.pow(probability_end / probability, frac)
@@ -65,7 +66,7 @@ def metropolis_accept(
     contacts: wp.array2d[int],  # (n_grasp, n_contact) updated
     contacts_prop: wp.array2d[int],
     step: wp.array[int],
-    seed: int,
+    grasp_seed: wp.array[int],  # (n_grasp,) each grasp's own seed for this stream
     temperature: float,  # initial temperature
     temperature_decay: float,
     temperature_interval: int,
@@ -73,7 +74,7 @@ def metropolis_accept(
 ):
     g = wp.tid()
     T = temperature * wp.pow(temperature_decay, float(step[0] // temperature_interval))
-    state = wp.rand_init(seed + 7 + step[0] * 1000003, g)
+    state = wp.rand_init(grasp_seed[g], step[0])
     e_new = energy_prop[g]
     # A NaN proposal compares false and is rejected.
     take = e_new <= energy[g] or wp.randf(state) < wp.exp((energy[g] - e_new) / T)

@@ -8,7 +8,8 @@ from warp.autograd import gradcheck
 
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
-from dgn_warp.initialization import initial_poses
+from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.random_streams import GraspKeys
 from dgn_warp.kernels.object_sdf import object_sdf_points
 
 
@@ -25,7 +26,8 @@ def _energy(shadow, mesh, device, n=2):
 
 def _poses(shadow, mesh, n, pull_in):
     """Initial poses moved toward the object so contacts, penetration and self-collision are all active."""
-    pose = initial_poses(shadow, mesh.vertices, mesh.faces, n, seed=3).astype(np.float64)
+    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, n, seed=3)
+    pose = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(n))).astype(np.float64)
     pose[:, :3] *= pull_in
     rng = np.random.default_rng(0)
     pose[:, 9:] += rng.normal(size=(n, shadow.num_joints)) * 0.4  # some limits and couplings violated

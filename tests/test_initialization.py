@@ -5,8 +5,9 @@ import pytest
 import trimesh
 
 from dgn_warp.evaluation import penetration_depth
-from dgn_warp.initialization import InitConfig, initial_poses, pose_to_root
+from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses, pose_to_root
 from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.random_streams import GraspKeys
 from dgn_warp.synthesis import poses_to_grasps
 
 
@@ -14,7 +15,8 @@ from dgn_warp.synthesis import poses_to_grasps
 def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
     obj = load_object(name, scale=0.1)
     n = 64
-    pose = initial_poses(shadow, obj.vertices, obj.faces, n, InitConfig(), seed=0)
+    anchors = PalmAnchors.build(obj.vertices, obj.faces, n, seed=0)
+    pose = initial_poses(shadow, anchors, GraspKeys.of(0, np.arange(n)), InitConfig())
     root, R, joints = pose_to_root(pose)
     mesh = trimesh.Trimesh(obj.vertices, obj.faces)
     palm = root + np.einsum("nij,j->ni", R, shadow.palm_center)
@@ -35,3 +37,16 @@ def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
     # and spread around it: anchors cover several directions
     dirs = palm / np.linalg.norm(palm, axis=1, keepdims=True)
     assert np.linalg.norm(dirs.mean(axis=0)) < 0.5
+
+
+def test_a_grasps_initial_pose_depends_on_its_key_not_its_batch(shadow):
+    obj = load_object("box", scale=0.08)
+    anchors = PalmAnchors.build(obj.vertices, obj.faces, 12, seed=4)
+    everything = initial_poses(shadow, anchors, GraspKeys.of(7, np.arange(12)))
+    odd = initial_poses(shadow, anchors, GraspKeys.of(7, np.arange(1, 12, 2)))
+    np.testing.assert_array_equal(odd, everything[1::2])
+    # anchors built for fewer grasps are a prefix of those built for more (farthest-point order is greedy)
+    few = PalmAnchors.build(obj.vertices, obj.faces, 5, seed=4)
+    np.testing.assert_array_equal(few.points, anchors.points[:5])
+    # another job key gives other poses on the same anchors
+    assert not np.allclose(initial_poses(shadow, anchors, GraspKeys.of(8, np.arange(12))), everything)

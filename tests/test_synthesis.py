@@ -73,3 +73,24 @@ def test_batches_are_concatenated_in_order(shadow):
     assert all(len(v) == 5 for v in g.terms.values())
     # batches start from different initial poses
     assert len(np.unique(np.round(g.root_position, 5), axis=0)) == 5
+
+
+def _same_grasps(a, b):
+    for name in ("root_position", "root_orientation", "joint_positions", "energy", "passed_filter",
+                 "contact_distance_max", "max_penetration"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for k in a.terms:
+        np.testing.assert_array_equal(a.terms[k], b.terms[k], err_msg=k)
+
+
+def test_results_do_not_depend_on_the_batch_size(shadow):
+    """Each grasp draws from streams keyed by (seed, object, scale, index): batching changes nothing (CPU)."""
+    obj = load_object("box", scale=0.05)
+    cfg = SynthesisConfig(num_grasps=5, seed=3, annealing=AnnealingConfig(steps=12))
+    whole = synthesize(shadow, obj, cfg, device="cpu", progress=False)
+    split = synthesize(shadow, obj, cfg.replace(batch_size=2), device="cpu", progress=False)
+    _same_grasps(whole.grasps, split.grasps)
+    np.testing.assert_array_equal(whole.contact_indices, split.contact_indices)
+    # the key includes the object's code: another name for the same mesh gives other grasps
+    other = synthesize(shadow, obj, cfg, device="cpu", progress=False, code="box_copy")
+    assert not np.array_equal(other.grasps.root_position, whole.grasps.root_position)
