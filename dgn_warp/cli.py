@@ -4,6 +4,7 @@
     dgn-warp validate STAGE [--device cpu|cuda] [--all]
     dgn-warp eval STAGE [--sheet FILE.png]
     dgn-warp convert IN OUT        (stage <-> DexGraspNet .npy)
+    dgn-warp dataset MESH_OR_DIR... --out DIR [--scales ...] [--grasps N] [--workers N|auto] [--ray ADDRESS]
     dgn-warp info
 
 User mistakes (missing or broken files, unknown hands or devices, bad numbers) print one line naming the thing at
@@ -93,6 +94,28 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--scale", type=_positive_float, default=None,
                    help="for .npy -> stage: object scale [m] (default: the file's own, if all grasps share it)")
     c.add_argument("--hand", default="shadow", help="the hand the grasps are for")
+
+    d = sub.add_parser("dataset", help="synthesize (and validate) grasps for many objects x scales into a folder; "
+                                       "resumable", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    d.add_argument("inputs", nargs="+", metavar="MESH_OR_DIR",
+                   help="mesh files, folders of meshes, text files listing them, or built-in object names")
+    d.add_argument("--out", required=True, help="the dataset folder (created; re-running resumes it)")
+    d.add_argument("--scales", default="0.06,0.08,0.1,0.12,0.15", help="object scales [m], comma-separated")
+    d.add_argument("--grasps", type=_positive_int, default=DEFAULT_NUM, help="grasps per (object, scale)")
+    d.add_argument("--steps", type=_positive_int, default=DEFAULT_STEPS, help="optimizer steps (the paper: 6000)")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--batch-size", type=_positive_int, default=None,
+                   help="grasps optimized together (default: all of a job's); results do not change")
+    d.add_argument("--workers", default="auto",
+                   help="worker processes; auto: one per core on cpu, one per visible GPU with --device cuda")
+    d.add_argument("--validate", action="store_true", help="validate the filter-passing grasps in Newton")
+    d.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json")
+    d.add_argument("--device", default="cpu", help="cpu, cuda (every visible GPU) or cuda:N")
+    d.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the jobs as Ray tasks: auto (the running cluster), local (start one here) or an "
+                        "address; needs pip install 'dgn-warp[ray]'")
+    d.add_argument("--retry-failed", action="store_true", help="also redo jobs that failed on a bad mesh")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sub.add_parser("info", help="list built-in hands, objects and devices")
     return ap
@@ -290,6 +313,31 @@ def cmd_convert(a) -> int:
     raise InputError(f"{a.input} -> {a.output}", "convert needs one stage (.usda/.usdc/.usd) and one .npy")
 
 
+def cmd_dataset(a) -> int:
+    from dgn_warp.dataset import (DatasetConfig, JobStatus, RunnerConfig, auto_workers, build_dataset,
+                                  parse_scales, parse_workers, summary_table)
+
+    config = DatasetConfig(scales=parse_scales(a.scales), grasps=a.grasps, steps=a.steps, seed=a.seed,
+                           batch_size=a.batch_size, validate=a.validate, hand=a.hand)
+    workers = parse_workers(a.workers)
+    if workers is None:
+        from dgn_warp.devices import resolve_device
+
+        resolve_device(a.device)  # a missing GPU is reported as such, not as zero workers
+        workers = auto_workers(a.device)
+    runner = RunnerConfig(workers=workers, device=a.device, ray_address=a.ray, progress=not a.quiet,
+                          retry_failed=a.retry_failed)
+    try:
+        run = build_dataset(a.inputs, config, a.out, runner)
+    except RuntimeError as e:
+        print(f"dgn-warp: error: {e}", file=sys.stderr)
+        return 1
+    print(summary_table(run))
+    # 1 when a job hit an unexpected error (a re-run retries it); jobs failed on a bad mesh are final
+    errors = [j for j in run.planned if run.records.get(j.id, {}).get("status") == JobStatus.ERROR.value]
+    return 1 if errors else 0
+
+
 def cmd_info(a) -> int:
     import warp as wp
 
@@ -310,7 +358,7 @@ def main(argv=None) -> int:
     wp.config.log_level = wp.LOG_WARNING  # compile times are reported in our own summary
     try:
         commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
-                    "info": cmd_info}
+                    "dataset": cmd_dataset, "info": cmd_info}
         return commands[args.command](args)
     except InputError as e:
         print(f"dgn-warp: error: {e}", file=sys.stderr)

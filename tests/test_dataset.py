@@ -1,0 +1,278 @@
+"""`dgn-warp dataset`: bit-identical results however the work is split, killed and resumed; bad input refused early.
+
+Everything here is kept tiny (two small meshes and a broken one, two scales, 3 grasps x 8 steps per job) so the
+file runs in about a minute on two cores.
+"""
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from dgn_warp import dataset as ds
+from dgn_warp.cli import main as cli_main
+from dgn_warp.errors import InputError
+
+SCALES = (0.06, 0.1)
+SETTINGS = dict(scales=SCALES, grasps=3, steps=8, seed=2)
+CLI_SETTINGS = ["--scales", "0.06,0.1", "--grasps", "3", "--steps", "8", "--seed", "2", "--quiet"]
+# per-record fields that describe the run (when, where, how long), not the result
+RUN_FIELDS = {"device", "worker", "seconds", "synth_seconds", "validate_seconds", "finished"}
+
+
+@pytest.fixture(scope="module")
+def meshes(tmp_path_factory):
+    import trimesh
+
+    folder = tmp_path_factory.mktemp("meshes")
+    trimesh.creation.box(extents=(1.0, 0.6, 0.4)).export(folder / "brick.obj")
+    trimesh.creation.icosphere(subdivisions=1).export(folder / "ball.stl")
+    (folder / "broken.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")  # collinear: rejected on load
+    (folder / "notes.md").write_text("not a mesh: ignored when the folder is scanned")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def reference(meshes, tmp_path_factory):
+    """The straight run: one worker, every job's grasps in one batch, inputs in folder order."""
+    out = tmp_path_factory.mktemp("reference")
+    run = ds.build_dataset([str(meshes)], ds.DatasetConfig(**SETTINGS), str(out),
+                           ds.RunnerConfig(workers=1, progress=False))
+    return run
+
+
+def files_of(out) -> dict[str, bytes]:
+    """Every stage and dataset.usda, by path relative to ``out``."""
+    found = {}
+    for root, _, names in os.walk(out):
+        for name in names:
+            rel = os.path.relpath(os.path.join(root, name), out)
+            if rel.endswith(".usda") and not name.startswith(".tmp-"):
+                with open(os.path.join(root, name), "rb") as f:
+                    found[rel] = f.read()
+    return found
+
+
+def result_fields(records: dict) -> dict:
+    return {k: {f: v for f, v in r.items() if f not in RUN_FIELDS} for k, r in records.items()}
+
+
+def assert_same_dataset(out, reference):
+    mine, theirs = files_of(out), files_of(reference.out)
+    assert sorted(mine) == sorted(theirs)
+    for rel in theirs:
+        assert mine[rel] == theirs[rel], f"{rel} differs"
+    assert result_fields(ds.read_records(str(out))) == result_fields(reference.records)
+
+
+def test_reference_run_records_every_job_and_the_broken_mesh(reference, meshes):
+    recs = reference.records
+    assert sorted(recs) == sorted(f"{o}_scale{s:g}" for o in ("ball", "brick", "broken") for s in SCALES)
+    for s in SCALES:
+        bad = recs[f"broken_scale{s:g}"]
+        assert bad["status"] == "failed" and "broken.obj" in bad["reason"] and "\n" not in bad["reason"]
+        for o in ("ball", "brick"):
+            r = recs[f"{o}_scale{s:g}"]
+            assert r["status"] == "done" and r["grasps"] == 3 and r["settings"]["steps"] == 8
+            assert r["settings"]["dgn_warp_version"]
+    with open(os.path.join(reference.out, "index.json")) as f:
+        index = json.load(f)
+    assert index["totals"] == {"jobs": 6, "done": 4, "failed": 2, "error": 0, "grasps": 12,
+                               "kept": sum(r["kept"] for r in recs.values() if r["status"] == "done"),
+                               "validated_strict": 0, "validated_paper": 0}
+    assert index["settings"] == recs["ball_scale0.06"]["settings"]
+    table = ds.summary_table(reference)
+    assert "broken_scale0.06: failed" in table and "total" in table
+
+
+def test_dataset_stage_composes_every_job_and_matches_direct_synthesis(reference, shadow):
+    from pxr import Usd
+
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.objects import load_object
+    from dgn_warp.stages import read_grasp_stage
+    from dgn_warp.synthesis import synthesize
+
+    stage = Usd.Stage.Open(os.path.join(reference.out, "dataset.usda"))
+    jobs = [p for p in stage.Traverse() if p.HasAuthoredPayloads()]
+    assert sorted(str(p.GetPath()) for p in jobs) == sorted(
+        f"/Dataset/{o}/scale_{s:g}".replace(".", "_") for o in ("ball", "brick") for s in SCALES)
+    grasps = stage.GetPrimAtPath("/Dataset/ball/scale_0_06/Grasps")
+    assert len(grasps.GetAttribute("dgn:rootPosition").Get()) == 3
+    # a job's stage holds exactly what the API gives for the same (seed, object, scale)
+    stored, info = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.06"]["stage"]))
+    obj = load_object(info["object_source"], scale=0.06)
+    direct = synthesize(shadow, obj, SynthesisConfig(num_grasps=3, seed=2, annealing=AnnealingConfig(steps=8)),
+                        device="cpu", progress=False).grasps
+    np.testing.assert_array_equal(stored.joint_positions, direct.joint_positions)
+    np.testing.assert_array_equal(stored.energy, direct.energy)
+
+
+def test_two_workers_small_batches_and_another_job_order_give_the_same_bits(reference, meshes, tmp_path):
+    inputs = [str(meshes / "broken.obj"), str(meshes / "brick.obj"), str(meshes / "ball.stl")]  # reversed
+    run = ds.build_dataset(inputs, ds.DatasetConfig(**SETTINGS, batch_size=2), str(tmp_path),
+                           ds.RunnerConfig(workers=2, progress=False))
+    assert len(run.ran) == 6
+    assert_same_dataset(tmp_path, reference)
+
+
+def _finished_files(out):
+    """(inode, mtime) of every record whose job is finished: a resumed run must leave these untouched."""
+    return {k: (os.stat(p).st_ino, os.stat(p).st_mtime_ns)
+            for k, p in ((k, os.path.join(out, "jobs", f"{k}.json")) for k in ds.read_records(str(out)))}
+
+
+def _assert_nothing_partial(out, reference):
+    """After a kill: every record is whole and names a whole stage; every stage file in place is finished."""
+    ref = files_of(reference.out)
+    for rel, data in files_of(out).items():
+        if rel != "dataset.usda":
+            assert data == ref[rel], f"{rel} is in place but not the finished stage"
+    jobs = os.path.join(out, "jobs")
+    for name in os.listdir(jobs) if os.path.isdir(jobs) else []:
+        if not name.startswith("."):
+            with open(os.path.join(out, "jobs", name)) as f:
+                rec = json.load(f)
+            if rec["status"] == "done":
+                assert os.path.isfile(os.path.join(out, rec["stage"]))
+
+
+def _records_written(out) -> int:
+    jobs = os.path.join(out, "jobs")
+    return len([n for n in os.listdir(jobs) if not n.startswith(".")]) if os.path.isdir(jobs) else 0
+
+
+def test_kill_9_at_random_moments_then_resume_is_bit_identical_and_redoes_nothing(reference, meshes, tmp_path):
+    rng = np.random.default_rng(20261216)
+    cmd = [sys.executable, "-m", "dgn_warp.cli", "dataset", str(meshes), "--out", str(tmp_path), "--workers", "2",
+           *CLI_SETTINGS]
+    kills, seen = 0, {}
+    for attempt in range(10):
+        before = _records_written(tmp_path)
+        # a new session, so that the kill takes the driver and its workers at once, as a crash would
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        if attempt < 2 or before == len(reference.records):  # in start-up, the first jobs, or the final writes
+            time.sleep(float(rng.uniform(0.3, 4.0)))
+        else:  # somewhere after this run finished a job: amid other jobs, their writes, or the index
+            deadline = time.monotonic() + 300
+            while p.poll() is None and _records_written(tmp_path) == before and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(float(rng.uniform(0.0, 0.8)))
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            kills += 1
+        p.wait()
+        _assert_nothing_partial(tmp_path, reference)
+        now = _finished_files(tmp_path)
+        for job, stamp in seen.items():
+            assert now.get(job) == stamp, f"finished job {job} was redone or lost"
+        seen = now
+        if kills == 5:
+            break
+    assert kills == 5 and seen, (kills, seen)
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    for job, stamp in seen.items():
+        assert _finished_files(tmp_path)[job] == stamp, f"finished job {job} was redone"
+    assert not [n for n in os.listdir(os.path.join(tmp_path, "jobs")) if n.startswith(".tmp-")]
+    assert_same_dataset(tmp_path, reference)
+    # a re-run over a finished dataset runs nothing
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "this run: 0 jobs" in again.stdout
+
+
+def test_ray_tasks_give_the_same_bits_as_the_pool(reference, meshes, tmp_path):
+    ray = pytest.importorskip("ray", reason="Ray is optional: pip install 'dgn-warp[ray]'")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        run = ds.build_dataset([str(meshes)], ds.DatasetConfig(**SETTINGS), str(tmp_path),
+                               ds.RunnerConfig(ray_address="auto", progress=False))
+    finally:
+        ray.shutdown()
+    assert len(run.ran) == 6
+    assert_same_dataset(tmp_path, reference)
+
+
+def test_ray_flag_without_ray_is_a_one_line_error(meshes, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    rc = cli_main(["dataset", str(meshes), "--out", str(tmp_path / "d"), "--ray", "auto", *CLI_SETTINGS])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "pip install 'dgn-warp[ray]'" in err[0]
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("case", ["no_meshes", "missing", "bad_list_entry", "not_a_mesh", "scale_word",
+                                  "scale_negative", "scale_twice", "workers_zero", "workers_word", "out_is_file",
+                                  "out_under_file", "hand", "same_code"])
+def test_bad_input_is_one_line_exit_2_before_any_compute(case, meshes, tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (tmp_path / "list.txt").write_text("# my meshes\nbrick.obj\nmissing.obj\n")
+    (tmp_path / "brick.obj").write_bytes((meshes / "brick.obj").read_bytes())
+    (tmp_path / "file").write_text("")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "brick.obj").write_bytes((meshes / "brick.obj").read_bytes())
+    out = str(tmp_path / "out")
+    inputs, extra, needle = [str(meshes)], [], None
+    if case == "no_meshes":
+        inputs, needle = [str(empty)], "no meshes found"
+    elif case == "missing":
+        inputs, needle = [str(tmp_path / "nope.obj")], "nope.obj"
+    elif case == "bad_list_entry":
+        inputs, needle = [str(tmp_path / "list.txt")], "list.txt:3: missing.obj"
+    elif case == "not_a_mesh":
+        inputs, needle = [str(meshes / "notes.md")], "notes.md"
+    elif case == "scale_word":
+        extra, needle = ["--scales", "0.06,big"], "--scales"
+    elif case == "scale_negative":
+        extra, needle = ["--scales", "0.06,-0.1"], "--scales"
+    elif case == "scale_twice":
+        extra, needle = ["--scales", "0.1,0.10"], "given twice"
+    elif case == "workers_zero":
+        extra, needle = ["--workers", "0"], "--workers"
+    elif case == "workers_word":
+        extra, needle = ["--workers", "many"], "--workers"
+    elif case == "out_is_file":
+        out, needle = str(tmp_path / "file"), "is a file"
+    elif case == "out_under_file":
+        out, needle = str(tmp_path / "file" / "sub"), "cannot write"
+    elif case == "hand":
+        extra, needle = ["--hand", "octopus"], "octopus"
+    elif case == "same_code":
+        inputs, needle = [str(tmp_path / "brick.obj"), str(other / "brick.obj")], "same object code 'brick'"
+    rc = cli_main(["dataset", *inputs, "--out", out, *CLI_SETTINGS, *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2, err
+    assert len(err) == 1 and needle in err[0], err
+    assert not os.path.isdir(os.path.join(out, "jobs")) or not os.listdir(os.path.join(out, "jobs"))
+
+
+def test_other_settings_into_a_finished_folder_are_refused(reference, meshes, capsys):
+    rc = cli_main(["dataset", str(meshes), "--out", reference.out, *CLI_SETTINGS, "--steps", "9"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "steps" in err[0]
+
+
+def test_gpu_workers_are_dealt_one_device_each_and_pinned_before_warp_starts(monkeypatch):
+    assert ds.device_slots("cpu", 2, gpu_count=0) == ["cpu", "cpu"]
+    assert ds.device_slots("cuda", 8, gpu_count=8) == [str(i) for i in range(8)]
+    assert ds.device_slots("cuda", 3, gpu_count=2, visible="4,6") == ["4", "6", "4"]
+    assert ds.device_slots("cuda:1", 2, gpu_count=2, visible="4,6") == ["6", "6"]
+    with pytest.raises(InputError):
+        ds.device_slots("cuda", 1, gpu_count=0)
+    # what a worker process does with its slot: it sees only that GPU, as cuda:0
+    monkeypatch.setattr(ds, "_worker_device", "cpu")
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "0,1")
+    slots = queue.Queue()
+    slots.put("1")
+    ds._init_worker(slots)
+    assert os.environ["CUDA_VISIBLE_DEVICES"] == "1" and ds._worker_device == "cuda:0"
+    assert ds.auto_workers("cpu") == len(os.sched_getaffinity(0))
