@@ -100,7 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("inputs", nargs="+", metavar="MESH_OR_DIR",
                    help="mesh files, folders of meshes, text files listing them, or built-in object names")
     d.add_argument("--out", required=True, help="the dataset folder (created; re-running resumes it)")
-    d.add_argument("--scales", default="0.06,0.08,0.1,0.12,0.15", help="object scales [m], comma-separated")
+    from dgn_warp.dataset import DEXGRASPNET_SCALES  # standard library only: cheap to import here
+
+    d.add_argument("--scales", default=",".join(f"{s:g}" for s in DEXGRASPNET_SCALES),
+                   help="object scales [m], comma-separated (default: DexGraspNet's)")
     d.add_argument("--grasps", type=_positive_int, default=DEFAULT_NUM, help="grasps per (object, scale)")
     d.add_argument("--steps", type=_positive_int, default=DEFAULT_STEPS, help="optimizer steps (the paper: 6000)")
     d.add_argument("--seed", type=int, default=0)
@@ -314,7 +317,7 @@ def cmd_convert(a) -> int:
 
 
 def cmd_dataset(a) -> int:
-    from dgn_warp.dataset import (DatasetConfig, JobStatus, RunnerConfig, auto_workers, build_dataset,
+    from dgn_warp.dataset import (DatasetConfig, JobStatus, RunnerConfig, WorkerDied, auto_workers, build_dataset,
                                   parse_scales, parse_workers, summary_table)
 
     config = DatasetConfig(scales=parse_scales(a.scales), grasps=a.grasps, steps=a.steps, seed=a.seed,
@@ -329,7 +332,7 @@ def cmd_dataset(a) -> int:
                           retry_failed=a.retry_failed)
     try:
         run = build_dataset(a.inputs, config, a.out, runner)
-    except RuntimeError as e:
+    except WorkerDied as e:
         print(f"dgn-warp: error: {e}", file=sys.stderr)
         return 1
     print(summary_table(run))

@@ -43,6 +43,10 @@ RAY_INSTALL_HINT = "pip install 'dgn-warp[ray]'"
 _INDEX_INTERVAL = 2.0  # [s] the driver rewrites index.json at most this often while jobs finish
 
 
+class WorkerDied(RuntimeError):
+    """A worker process ended without returning its job (killed, out of memory); finished jobs are kept."""
+
+
 class JobStatus(str, enum.Enum):
     DONE = "done"  # stage written
     FAILED = "failed"  # the input is at fault (a broken mesh): recorded, and not retried
@@ -65,12 +69,12 @@ class DatasetConfig:
         """The settings a job's result depends on, as recorded in its record (the batch size is not one)."""
         from dgn_warp import __version__
 
-        hand = self.hand
-        if hand.endswith(".json") and os.path.isfile(hand):
+        hand, spec_hash = self.hand, None
+        if hand.endswith(".json") and os.path.isfile(hand):  # a spec file: its content decides the hand
             with open(hand, "rb") as f:
-                hand = f"{os.path.abspath(hand)} sha256:{hashlib.sha256(f.read()).hexdigest()[:16]}"
+                hand, spec_hash = os.path.abspath(hand), hashlib.sha256(f.read()).hexdigest()
         return {"grasps": self.grasps, "steps": self.steps, "seed": self.seed, "validate": self.validate,
-                "hand": hand, "dgn_warp_version": __version__}
+                "hand": hand, "hand_sha256": spec_hash, "dgn_warp_version": __version__}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -462,7 +466,7 @@ def _run_pool(todo: list[Job], config: DatasetConfig, out: str, runner: RunnerCo
             for fut in cf.as_completed(futures):
                 on_done(fut.result())
         except cf.process.BrokenProcessPool:
-            raise RuntimeError("a worker process died (out of memory?); finished jobs are kept, "
+            raise WorkerDied("a worker process died (out of memory?); finished jobs are kept, "
                                "re-run the same command to resume") from None
         finally:
             for fut in futures:
@@ -727,3 +731,101 @@ def summary_table(run: DatasetRun) -> str:
         out.extend(failures)
     out.append(f"  dataset: {os.path.join(run.out, 'dataset.usda')}  index: {os.path.join(run.out, 'index.json')}")
     return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# reading a dataset back: evaluation and DexGraspNet's layout
+
+
+class GraspSelection(str, enum.Enum):
+    ALL = "all"  # every synthesized grasp
+    PASSED = "passed"  # those that pass the energy filter
+    VALIDATED = "validated"  # those that passed the filter and the strict simulation criterion
+
+
+def finished_jobs(out: str) -> list[dict]:
+    """Records of the finished jobs in ``out``, sorted by object and scale; InputError if it is no dataset."""
+    if not os.path.isdir(os.path.join(out, "jobs")):
+        raise InputError(out, "not a dgn-warp dataset folder (no jobs/)")
+    return sorted((r for r in read_records(out).values() if r["status"] == JobStatus.DONE.value),
+                  key=lambda r: (r["object"], r["scale"]))
+
+
+def _selected(grasps, which: GraspSelection):
+    import numpy as np
+
+    if which is GraspSelection.ALL:
+        return grasps
+    mask = np.asarray(grasps.passed_filter, dtype=bool)
+    if which is GraspSelection.VALIDATED:
+        mask &= np.asarray(grasps.sim_success_strict, dtype=bool)
+    return grasps.subset(mask)
+
+
+def export_dexgraspnet(out: str, folder: str, *, which: GraspSelection = GraspSelection.PASSED) -> list[str]:
+    """DexGraspNet's layout: ``folder/<object-code>.npy``, each an object array of ``{"scale", "qpos"}`` dicts
+    holding the ``which`` grasps of every finished scale of that object. Written atomically; returns the paths."""
+    import numpy as np
+
+    from dgn_warp.io_utils import atomic_path
+    from dgn_warp.reference_format import to_reference
+    from dgn_warp.stages import read_grasp_stage
+
+    by_object: dict[str, list[dict]] = {}
+    for r in finished_jobs(out):
+        grasps, info = read_grasp_stage(os.path.join(out, r["stage"]))
+        by_object.setdefault(r["object"], []).extend(to_reference(_selected(grasps, which), info["object_scale"]))
+    os.makedirs(folder, exist_ok=True)
+    paths = []
+    for code, entries in by_object.items():
+        path = os.path.join(folder, f"{code}.npy")
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as f:  # a file object: np.save would append .npy to a bare path
+                np.save(f, np.array(entries, dtype=object), allow_pickle=True)
+        paths.append(path)
+    return paths
+
+
+def evaluate_dataset(out: str, *, sheets: bool = True, sheet_count: int = 12, mu: float = 1.0):
+    """The quality table over a dataset, one row per object (all its scales) and a total row; Q1 is computed
+    where validation did not store it, for the filter-passing grasps. With ``sheets``, one contact sheet per
+    object (``out/sheets/<object>.png``, its best grasps at its largest scale). Returns (rows, sheet paths)."""
+    import numpy as np
+
+    from dgn_warp.contacts import grasp_q1
+    from dgn_warp.grasps import GraspSet
+    from dgn_warp.metrics import quality_row
+    from dgn_warp.objects import object_from_arrays
+    from dgn_warp.render import render_contact_sheet
+    from dgn_warp.stages import read_grasp_stage
+
+    jobs = finished_jobs(out)
+    if not jobs:
+        raise InputError(out, "holds no finished job")
+    per_object: dict[str, list] = {}
+    hand = None
+    for r in jobs:
+        grasps, info = read_grasp_stage(os.path.join(out, r["stage"]))
+        hand = hand if hand is not None and hand.name == grasps.hand else _hand(r["settings"]["hand"])
+        obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
+                                 source=info["object_source"])
+        want = np.flatnonzero(grasps.passed_filter & ~np.isfinite(grasps.q1))
+        if len(want):
+            grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=mu)
+        per_object.setdefault(r["object"], []).append((grasps, obj))
+    rows, paths = [], []
+    everything = []
+    for code, items in per_object.items():
+        merged = GraspSet.concatenate([g for g, _ in items])
+        everything.append(merged)
+        rows.append((code, quality_row(merged, hand)))
+        if sheets:
+            grasps, obj = items[-1]  # the largest scale: the easiest to see
+            q1 = np.nan_to_num(grasps.q1, nan=-1.0)
+            order = np.lexsort((grasps.energy, -q1, ~grasps.passed_filter, ~grasps.sim_success,
+                                ~grasps.sim_success_strict))
+            paths.append(render_contact_sheet(os.path.join(out, "sheets", f"{code}.png"), hand, grasps, obj.vertices,
+                                              obj.faces, indices=order[:sheet_count],
+                                              title=f"{hand.name} / {code} at {obj.scale:g} m"))
+    rows.append(("total", quality_row(GraspSet.concatenate(everything), hand)))
+    return rows, paths

@@ -115,6 +115,23 @@ def test_dataset_stage_composes_every_job_and_matches_direct_synthesis(reference
     np.testing.assert_array_equal(stored.energy, direct.energy)
 
 
+def test_dexgraspnet_layout_and_dataset_evaluation(reference, shadow, tmp_path):
+    from dgn_warp.reference_format import load_reference
+    from dgn_warp.stages import read_grasp_stage
+
+    paths = ds.export_dexgraspnet(reference.out, str(tmp_path / "dexgraspnet"), which=ds.GraspSelection.ALL)
+    assert sorted(os.path.basename(p) for p in paths) == ["ball.npy", "brick.npy"]
+    back, scales = load_reference(str(tmp_path / "dexgraspnet" / "ball.npy"), shadow)
+    np.testing.assert_allclose(scales, [0.06] * 3 + [0.1] * 3)
+    stored, _ = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.1"]["stage"]))
+    np.testing.assert_allclose(back.joint_positions[3:], stored.joint_positions, atol=1e-6)
+    rows, sheets = ds.evaluate_dataset(reference.out, sheet_count=2)
+    assert [label for label, _ in rows] == ["ball", "brick", "total"]
+    assert [row["n"] for _, row in rows] == [6.0, 6.0, 12.0]
+    assert sorted(os.path.basename(p) for p in sheets) == ["ball.png", "brick.png"]
+    assert all(os.path.getsize(p) > 0 for p in sheets)
+
+
 def test_two_workers_small_batches_and_another_job_order_give_the_same_bits(reference, meshes, tmp_path):
     inputs = [str(meshes / "broken.obj"), str(meshes / "brick.obj"), str(meshes / "ball.stl")]  # reversed
     run = ds.build_dataset(inputs, ds.DatasetConfig(**SETTINGS, batch_size=2), str(tmp_path),
