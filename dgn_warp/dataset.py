@@ -563,9 +563,10 @@ def write_dataset_stage(out: str, records: dict[str, dict]) -> str:
             name += "_"
         prim_names[code] = name
     spacing = 0.6  # [m] more than the largest object (0.3 m across) plus the hand's reach on both sides
+    row_height = spacing * max(1, len({r["scale"] for r in done}))  # an object's scales stand in a column
     for k, code in enumerate(objects):
         xf = UsdGeom.Xform.Define(stage, f"/Dataset/{prim_names[code]}")
-        xf.AddTranslateOp().Set((spacing * (k % columns), spacing * len(DEXGRASPNET_SCALES) * (k // columns), 0.0))
+        xf.AddTranslateOp().Set((spacing * (k % columns), row_height * (k // columns), 0.0))
         xf.GetPrim().CreateAttribute("dgn:objectCode", Sdf.ValueTypeNames.String, custom=True).Set(code)
     by_object: dict[str, int] = {}
     for r in done:
