@@ -93,8 +93,8 @@ def main() -> None:
     name = device.name if device.is_cuda else f"cpu ({len(os.sched_getaffinity(0))} cores)"
     print(f"device: {name}   {a.objects} objects x {len(config.scales)} scales x {a.grasps} grasps, "
           f"{a.steps} steps{', validated' if a.validate else ''}")
-    head = f"{'workers':>7} {'wall s':>8} {'s/job':>6} {'grasps/s':>9} {rate_key + ' grasps/s':>15} {'vs ' + str(counts[0]) + ' worker':>12} {'same stages':>12}"
-    print(head)
+    print(f"{'workers':>7} {'wall s':>8} {'s/job':>6} {'grasps/s':>9} {rate_key + ' grasps/s':>15} "
+          f"{'vs ' + str(counts[0]) + ' worker':>12} {'same stages':>12}")
     # the ratio compares the rate of kept (or validated) grasps; where the first row kept none, that of all grasps
     ratio_key = rate_key if rows[0][rate_key] else "grasps"
     for r in rows:
