@@ -6,7 +6,9 @@
 Each row is a fresh `dgn-warp dataset` run (library call, same code path as the CLI) into an empty folder, timed
 from the call to the last job, worker start-up included. Objects: the built-in ones, then trimesh primitives, to
 ``--objects``. The last column checks that every row wrote the same stages as the first (bit-identical on the
-CPU; on CUDA, atomics make the sums order-dependent, so there it can say no).
+CPU; on CUDA, atomics make the sums order-dependent, so there it can say no). "cores got" is the worker processes'
+CPU time over the wall time: on a machine shared with other work it shows how much of the asked-for parallelism
+the run actually received, and "load" is the 1-minute load average when the row ended.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -53,7 +56,7 @@ def main() -> None:
     ap.add_argument("--objects", type=int, default=8)
     ap.add_argument("--scales", default="0.06,0.1")
     ap.add_argument("--grasps", type=int, default=32, help="grasps per (object, scale)")
-    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--validate", action="store_true", help="validate in Newton; then validated grasps/s is the rate")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
@@ -76,9 +79,12 @@ def main() -> None:
         objects = _objects(a.objects, tmp)
         for workers in counts:
             out = os.path.join(tmp, f"w{workers}")
+            cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
             run = build_dataset(objects, config, out, RunnerConfig(workers=workers, device=a.device, progress=False))
             wall = time.perf_counter() - t
+            cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the pool's workers, joined by now
+            cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
             done = [r for r in run.ran if r["status"] == "done"]
             failed = [r for r in run.ran if r["status"] != "done"]
             if failed:
@@ -86,7 +92,8 @@ def main() -> None:
             rows.append(dict(workers=workers, wall=wall, jobs=len(done), grasps=sum(r["grasps"] for r in done),
                              kept=sum(r["kept"] for r in done),
                              valid=sum(r["validated_strict"] or 0 for r in done),
-                             job_s=sum(r["seconds"] for r in done) / max(len(done), 1), digest=_stage_digest(run)))
+                             job_s=sum(r["seconds"] for r in done) / max(len(done), 1), digest=_stage_digest(run),
+                             cores=cpu / wall, load=os.getloadavg()[0]))
             print(f"  {workers} workers: {wall:.1f} s", file=sys.stderr, flush=True)
 
     rate_key = "valid" if a.validate else "kept"
@@ -94,14 +101,15 @@ def main() -> None:
     print(f"device: {name}   {a.objects} objects x {len(config.scales)} scales x {a.grasps} grasps, "
           f"{a.steps} steps{', validated' if a.validate else ''}")
     print(f"{'workers':>7} {'wall s':>8} {'s/job':>6} {'grasps/s':>9} {rate_key + ' grasps/s':>15} "
-          f"{'vs ' + str(counts[0]) + ' worker':>12} {'same stages':>12}")
+          f"{'vs ' + str(counts[0]) + ' worker':>12} {'cores got':>9} {'load':>5} {'same stages':>12}")
     # the ratio compares the rate of kept (or validated) grasps; where the first row kept none, that of all grasps
     ratio_key = rate_key if rows[0][rate_key] else "grasps"
     for r in rows:
         rate = r[rate_key] / r["wall"]
         ratio = (r[ratio_key] / r["wall"]) / (rows[0][ratio_key] / rows[0]["wall"])
         print(f"{r['workers']:>7} {r['wall']:>8.1f} {r['job_s']:>6.2f} {r['grasps'] / r['wall']:>9.2f} {rate:>15.3f} "
-              f"{ratio:>11.2f}x {'yes' if r['digest'] == rows[0]['digest'] else 'NO':>12}")
+              f"{ratio:>11.2f}x {r['cores']:>9.2f} {r['load']:>5.1f} "
+              f"{'yes' if r['digest'] == rows[0]['digest'] else 'NO':>12}")
 
 
 if __name__ == "__main__":
