@@ -485,10 +485,15 @@ def import_ray():
 def _run_ray(todo: list[Job], config: DatasetConfig, out: str, runner: RunnerConfig, on_done) -> None:
     ray = import_ray()
     if not ray.is_initialized():
-        if runner.ray_address == "local":
-            ray.init(num_cpus=runner.workers, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=runner.ray_address, log_to_driver=False)
+        try:
+            if runner.ray_address == "local":
+                ray.init(num_cpus=runner.workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=runner.ray_address, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as e:  # no cluster there, or a malformed address
+            raise InputError(f"--ray {runner.ray_address}",
+                             f"cannot connect to a Ray cluster ({_one_line(e)}); start one with `ray start --head` "
+                             "or use --ray local") from None
     if runner.device.startswith("cuda"):
         # Ray sets CUDA_VISIBLE_DEVICES to the task's GPU: inside, it is cuda:0
         task, device = ray.remote(num_gpus=1, num_cpus=1)(run_job), "cuda:0"
@@ -498,7 +503,12 @@ def _run_ray(todo: list[Job], config: DatasetConfig, out: str, runner: RunnerCon
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            on_done(ray.get(done[0]))
+            try:
+                record = ray.get(done[0])
+            except ray.exceptions.RayError as e:  # the task's process died: run_job itself never raises
+                raise WorkerDied(f"a Ray task died ({_one_line(e)}); finished jobs are kept, "
+                                 "re-run the same command to resume") from None
+            on_done(record)
     finally:
         for ref in pending:
             ray.cancel(ref)

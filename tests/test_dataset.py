@@ -293,3 +293,11 @@ def test_gpu_workers_are_dealt_one_device_each_and_pinned_before_warp_starts(mon
     ds._init_worker(slots)
     assert os.environ["CUDA_VISIBLE_DEVICES"] == "1" and ds._worker_device == "cuda:0"
     assert ds.auto_workers("cpu") == len(os.sched_getaffinity(0))
+
+
+def test_a_spawned_worker_can_pin_its_gpu_because_nothing_before_the_initializer_imports_warp():
+    # spawn imports the driver's main module and dgn_warp.dataset before the pool initializer runs; if either
+    # imported Warp, CUDA would be initialized before CUDA_VISIBLE_DEVICES is set and every worker would see all GPUs
+    probe = "import sys, dgn_warp.cli, dgn_warp.dataset; print(sorted(m for m in sys.modules if m.startswith('warp')))"
+    p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "[]", p.stdout + p.stderr
