@@ -40,7 +40,10 @@ MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb")  # those dgn_warp.obj
 LIST_EXTENSIONS = (".txt", ".lst")  # a text file listing meshes, one a line
 INDEX_FORMAT_VERSION = 1
 RAY_INSTALL_HINT = "pip install 'dgn-warp[ray]'"
-_INDEX_INTERVAL = 2.0  # [s] the driver rewrites index.json at most this often while jobs finish
+# While jobs finish the driver rewrites index.json at most every 2 s, and at most every 10x the time the last rewrite
+# took, so that with tens of thousands of records it spends under a tenth of its time on the index.
+_INDEX_INTERVAL = 2.0  # [s]
+_INDEX_SHARE = 10.0
 
 
 class WorkerDied(RuntimeError):
@@ -647,15 +650,17 @@ def build_dataset(inputs, config: DatasetConfig, out: str, runner: RunnerConfig 
         settings = config.settings()
         ran: list[dict] = []
         bar = _JobProgress(len(todo), len(jobs) - len(todo), runner.progress)
-        last_index = [time.perf_counter()]
+        index_due = [time.perf_counter() + _INDEX_INTERVAL]
 
         def on_done(record: dict) -> None:
             records[record["job"]] = record
             ran.append(record)
             bar.update(record)
-            if time.perf_counter() - last_index[0] > _INDEX_INTERVAL:
+            if time.perf_counter() > index_due[0]:
+                t_write = time.perf_counter()
                 write_index(out, records, settings)
-                last_index[0] = time.perf_counter()
+                took = time.perf_counter() - t_write
+                index_due[0] = time.perf_counter() + max(_INDEX_INTERVAL, _INDEX_SHARE * took)
 
         t = time.perf_counter()
         try:
