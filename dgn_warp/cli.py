@@ -103,12 +103,12 @@ def build_parser() -> argparse.ArgumentParser:
     from dgn_warp.dataset import DEXGRASPNET_SCALES  # standard library only: cheap to import here
 
     d.add_argument("--scales", default=",".join(f"{s:g}" for s in DEXGRASPNET_SCALES),
-                   help="object scales [m], comma-separated (default: DexGraspNet's)")
+                   help="object scales [m], comma-separated (the default is DexGraspNet's)")
     d.add_argument("--grasps", type=_positive_int, default=DEFAULT_NUM, help="grasps per (object, scale)")
     d.add_argument("--steps", type=_positive_int, default=DEFAULT_STEPS, help="optimizer steps (the paper: 6000)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--batch-size", type=_positive_int, default=None,
-                   help="grasps optimized together (default: all of a job's); results do not change")
+                   help="grasps optimized together (none: all of a job's); results do not change")
     d.add_argument("--workers", default="auto",
                    help="worker processes; auto: one per core on cpu, one per visible GPU with --device cuda")
     d.add_argument("--validate", action="store_true", help="validate the filter-passing grasps in Newton")
