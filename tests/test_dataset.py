@@ -206,7 +206,7 @@ def test_kill_9_at_random_moments_then_resume_is_bit_identical_and_redoes_nothin
 
 
 def test_ray_tasks_give_the_same_bits_as_the_pool(reference, meshes, tmp_path):
-    ray = pytest.importorskip("ray", reason="Ray is optional: pip install 'dgn-warp[ray]'")
+    import ray  # installed with the test extra
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         run = ds.build_dataset([str(meshes)], ds.DatasetConfig(**SETTINGS), str(tmp_path),
