@@ -22,6 +22,8 @@ import sys
 
 import numpy as np
 
+from dgn_warp.errors import InputError
+
 from .kinematics import link_transforms, quat_to_matrix
 from .model import GeomType
 
@@ -40,6 +42,24 @@ def _capsule_surface(radius, half_len, n_axial, n_around):
                 n = np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), cap * np.sin(el)])
                 pts.append(n * radius + [0, 0, cap * half_len])
                 nrm.append(n)
+    return np.array(pts), np.array(nrm)
+
+
+def _box_surface(half, n):
+    """Points (N,3) and outward normals (N,3) on a box of half extents ``half``: an n x n grid on each face."""
+    pts, nrm = [], []
+    t = (np.arange(n) + 0.5) / n * 2 - 1
+    for ax in range(3):
+        u, v = [a for a in range(3) if a != ax]
+        for sgn in (-1.0, 1.0):
+            for a in t:
+                for b in t:
+                    p = np.zeros(3)
+                    p[ax], p[u], p[v] = sgn * half[ax], a * half[u], b * half[v]
+                    nn = np.zeros(3)
+                    nn[ax] = sgn
+                    pts.append(p)
+                    nrm.append(nn)
     return np.array(pts), np.array(nrm)
 
 
@@ -78,13 +98,23 @@ def generate(kin: dict, spec: dict) -> dict:
     centre = np.asarray(spec["palm_center"], dtype=np.float64) + palm_n * float(gen.get("grasp_center_offset", 0.05))
 
     # --- contact candidates -----------------------------------------------------------------------------
+    # primitive types that carry candidates: capsules only for specs written before boxes and spheres could
+    shapes = {GeomType[str(t).upper()] for t in gen.get("contact_shapes", ["capsule"])}
     per_link = []
     for g in range(len(kin["geom_names"])):
         li = int(kin["geom_link"][g])
-        if kin["geom_type"][g] != GeomType.CAPSULE or names[li] not in contact_links:
+        t = GeomType(int(kin["geom_type"][g]))
+        if t not in shapes or names[li] not in contact_links:
             continue
-        r, h = kin["geom_size"][g][:2]
-        pts, nrm = _capsule_surface(r, h, 24, 24)
+        if t == GeomType.BOX:
+            pts, nrm = _box_surface(kin["geom_size"][g], 12)
+            area = 8 * (kin["geom_size"][g][0] * kin["geom_size"][g][1] + kin["geom_size"][g][1]
+                        * kin["geom_size"][g][2] + kin["geom_size"][g][0] * kin["geom_size"][g][2])
+        else:
+            r = kin["geom_size"][g][0]
+            h = kin["geom_size"][g][1] if t == GeomType.CAPSULE else 0.0
+            pts, nrm = _capsule_surface(r, h, 24 if h > 0 else 1, 24)
+            area = 2 * np.pi * r * 2 * h + 4 * np.pi * r * r
         Rg = quat_to_matrix(kin["geom_quat"][g])
         pts = pts @ Rg.T + kin["geom_pos"][g]
         nrm = nrm @ Rg.T
@@ -93,10 +123,20 @@ def generate(kin: dict, spec: dict) -> dict:
         to_c = centre - wp_
         to_c /= np.linalg.norm(to_c, axis=1, keepdims=True)
         facing = np.einsum("ij,ij->i", wn, to_c) > float(gen.get("facing_cos", 0.3))
-        area = 2 * np.pi * r * 2 * h + 4 * np.pi * r * r
-        per_link.append((li, pts[facing], nrm[facing], area * facing.mean()))
+        if facing.any():
+            per_link.append((li, pts[facing], nrm[facing], area * facing.mean()))
     if not per_link:
-        raise ValueError("no capsule geoms on the contact links; check generator.contact_links")
+        raise InputError(f"hand '{spec.get('name', '?')}'", "no collision primitive on the contact links faces the "
+                                                           "grasp centre; check generator.contact_links")
+    # several primitives on one link (boxes of a collapsed link): pool their surface points
+    pooled = {}
+    for li, pts, nrm, a in per_link:
+        if li in pooled:
+            p0, n0, a0 = pooled[li]
+            pooled[li] = (np.concatenate([p0, pts]), np.concatenate([n0, nrm]), a0 + a)
+        else:
+            pooled[li] = (pts, nrm, a)
+    per_link = [(li, *pooled[li]) for li in pooled]
     # Equal shares per link (the reference puts 10 on each of its 14 finger links); "area" weights by facing area.
     weights = np.array([a for *_, a in per_link]) if gen.get("split", "equal") == "area" else np.ones(len(per_link))
     counts = np.floor(weights / weights.sum() * n_contacts).astype(int)

@@ -132,9 +132,16 @@ def _resolve_mesh(uri: str, urdf_dir: str, mesh_dir: str | None) -> str:
     if uri.startswith("package://"):
         rest = uri[len("package://"):].lstrip("/")
         _, _, sub = rest.partition("/")
+        pkg, _, _ = rest.partition("/")
         bases = ([mesh_dir] if mesh_dir else []) + [urdf_dir, os.path.dirname(urdf_dir),
                                                      os.path.dirname(os.path.dirname(urdf_dir))]
         cands = [os.path.join(b, r) for b in bases for r in (rest, sub) if r]
+        a = urdf_dir  # the package's own folder: an ancestor of the URDF named PKG
+        while os.path.dirname(a) != a:
+            if os.path.basename(a) == pkg:
+                cands.append(os.path.join(a, sub))
+                break
+            a = os.path.dirname(a)
     elif os.path.isabs(uri):
         return os.path.normpath(uri)
     else:
@@ -175,7 +182,7 @@ def _fit_capsule(points: np.ndarray):
 
 
 def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None = None,
-              mimic_tolerance: float = DEFAULT_MIMIC_TOLERANCE) -> dict:
+              mimic_tolerance: float = DEFAULT_MIMIC_TOLERANCE, fit_mesh_capsules: bool = True) -> dict:
     """Parse a URDF's link tree into the arrays :func:`~dgn_warp.hands.mjcf.read_mjcf` returns.
 
     Args:
@@ -184,6 +191,9 @@ def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None =
             root link.
         mesh_dir: a folder to look for mesh files in before the URDF's folder (also the base of ``package://``).
         mimic_tolerance: [rad] the coupling tolerance given to mimic joints.
+        fit_mesh_capsules: fit a capsule to each collision mesh (see the module docstring); when False, collision
+            meshes are returned as ``mesh_collision_refs`` (like ``visual_refs``) for
+            :func:`dgn_warp.hands.onboard.fit_missing_collision` to fit one primitive per link.
 
     Returns a dict of the arrays :class:`~dgn_warp.hands.model.HandModel` needs, plus visual mesh file references.
     Raises :class:`InputError` (naming the file) for a missing file, malformed XML, no links, a joint that names an
@@ -337,7 +347,7 @@ def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None =
 
     # --- collision geometry and visual meshes -----------------------------------------------------------------
     g_names, g_link, g_type, g_pos, g_quat, g_size = [], [], [], [], [], []
-    visuals = []
+    visuals, mesh_refs = [], []
     for idx, lname in enumerate(link_names):
         lel = links[lname]
         for k, c in enumerate(lel.findall("collision")):
@@ -381,6 +391,10 @@ def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None =
                 if why is not None:
                     log.warning("%s: skipping collision mesh %s: %s", cw, file, why)
                     continue
+                if not fit_mesh_capsules:
+                    mesh_refs.append(dict(link=idx, name=cname, mesh=s.get("filename"), file=file, pos=pos,
+                                          quat=q, scale=scale))
+                    continue
                 R = _quat_wxyz_to_matrix(q)
                 gpos, gquat, r, half = _fit_capsule((pts * scale) @ R.T + pos)
                 t, size, pos, quat = GeomType.CAPSULE, [r, half, 0.0], gpos, gquat
@@ -413,4 +427,4 @@ def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None =
     return tree_arrays(link_names=link_names, parent=parent, off_pos=off_pos, off_quat=off_quat,
                        link_joint=link_joint, j_names=j_names, j_axis=j_axis, j_pos=j_pos, j_lo=j_lo, j_hi=j_hi,
                        g_names=g_names, g_link=g_link, g_type=g_type, g_pos=g_pos, g_quat=g_quat, g_size=g_size,
-                       visuals=visuals, couplings=couplings)
+                       visuals=visuals, couplings=couplings) | dict(mesh_collision_refs=mesh_refs)

@@ -1,0 +1,462 @@
+"""Onboard a hand from its URDF or MJCF in one step (``dgn-warp hand add FILE --name NAME``).
+
+:func:`onboard` reads the file and writes a complete hand spec (see ``hands/__init__.py``), deriving what synthesis
+needs from the file alone:
+
+- **Fixed joints collapsed.** Links attached by fixed joints (URDF ``fixed``; MJCF bodies without a hinge) are
+  merged into their parent: their collision primitives and visual meshes move into the parent's frame
+  (:func:`collapse_fixed`; the spec's ``collapse_fixed`` flag makes the loader do the same).
+- **Collision primitives fitted from meshes** for every link that has none in the file: one box or one capsule
+  per link around all of its meshes' vertices (collision meshes when the file has them, else visual meshes), in
+  the vertices' principal frame; ``fit_shape = "auto"`` takes whichever of the two has the smaller volume. They
+  are stored in the spec's ``fitted_collision`` list, one entry per link, naming the meshes they were fitted to.
+- **Palm frame and normal.** The palm is the root link. Each joint's *closing* side is the side of 0 with the
+  larger range (a joint whose range is symmetric about 0 within ``symmetric_tolerance`` is an abduction joint and
+  has none). The palm normal is the mean motion of the finger geometry when every closing joint moves
+  ``normal_probe`` rad toward its closing side from the open pose, snapped to the nearest face normal of the
+  palm's box (when the palm has one, and the two are within 30 degrees). The palm centre is the centre of that
+  face.
+- **Canonical open pose.** Abduction joints at the middle of their range; every other joint at
+  ``open_fraction`` of its closing range from the open end (0 clipped into the range).
+- **Contact candidates** on the side of every finger link and the palm that faces the grasp centre, and
+  **self-penetration spheres** over every primitive, by :func:`dgn_warp.hands.generate.generate`.
+- **Couplings** from URDF mimic joints and MJCF fixed tendons and joint equalities, read by the file readers.
+
+Every value the file does not determine is a field of :class:`OnboardConfig` with a default; the spec records the
+config it was made with (``onboarding``) and, for each derived value, what it was derived from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+import os
+
+import numpy as np
+
+from dgn_warp.errors import InputError
+
+from .kinematics import link_transforms, matrix_to_quat, quat_to_matrix
+from .mjcf import quat_mul_wxyz
+from .model import GeomType
+
+
+class FitShape(str, enum.Enum):
+    """Which primitive :func:`fit_primitive` fits to a link's mesh vertices."""
+
+    AUTO = "auto"  # the smaller-volume of the box and the capsule
+    BOX = "box"
+    CAPSULE = "capsule"
+
+
+class HandFormat(str, enum.Enum):
+    URDF = "urdf"
+    MJCF = "mjcf"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class OnboardConfig:
+    """The choices ``hand add`` makes that the hand's file cannot (each one is recorded in the spec)."""
+
+    fit_shape: FitShape = FitShape.AUTO  # primitive fitted to links without collision primitives
+    open_fraction: float = 0.15  # [fraction of the closing range] canonical flexion of closing joints
+    symmetric_tolerance: float = 0.25  # |lo + hi| <= this * (hi - lo): an abduction joint (no closing side)
+    normal_probe: float = 0.1  # [rad] closing motion used to find the palm normal
+    num_contacts: int = 100  # contact candidates, split equally over the contact links
+    palm_contacts: bool = True  # also put candidates on the palm (the root link)
+    grasp_center_offset: float = 0.05  # [m] the candidates face a point this far in front of the palm centre
+    facing_cos: float = 0.3  # a surface point is a candidate if its normal is within acos(this) of the centre
+    sphere_pair_margin: float = 0.002  # [m] sphere pairs closer than this in the canonical pose are not tested
+    mimic_tolerance: float = 0.01  # [rad] |q_follower - ratio * q_leader| allowed for mimic couplings
+    seed: int = 0
+
+
+# --- fixed-joint collapse -------------------------------------------------------------------------------------
+
+
+def _xyzw_to_wxyz(q):
+    return np.array([q[3], q[0], q[1], q[2]])
+
+
+def collapse_fixed(kin: dict) -> dict:
+    """Merge every link attached by a fixed joint into its parent (recursively); joints are unchanged.
+
+    Returns a new kinematics dict with the merged links' collision geoms and visual references expressed in the
+    frame of the link they were merged into, and ``merged_into`` mapping each removed link's name to it.
+    """
+    names = kin["link_names"]
+    L = len(names)
+    target = np.arange(L)
+    T_R = [np.eye(3)] * L  # link frame in its target's frame
+    T_p = [np.zeros(3)] * L
+    for i in range(1, L):
+        par = int(kin["link_parent"][i])
+        Ro = quat_to_matrix(kin["link_offset_quat"][i])
+        if kin["link_joint"][i] < 0 and par >= 0:
+            target[i] = target[par]
+            T_R[i] = T_R[par] @ Ro
+            T_p[i] = T_R[par] @ kin["link_offset_pos"][i] + T_p[par]
+    keep = [i for i in range(L) if target[i] == i]
+    new_index = {old: k for k, old in enumerate(keep)}
+    out = dict(kin)
+    out["link_names"] = tuple(names[i] for i in keep)
+    parent, off_pos, off_quat = [], [], []
+    for i in keep:
+        par = int(kin["link_parent"][i])
+        if par < 0:
+            parent.append(-1)
+            off_pos.append(kin["link_offset_pos"][i])
+            off_quat.append(kin["link_offset_quat"][i])
+            continue
+        Ro = quat_to_matrix(kin["link_offset_quat"][i])
+        parent.append(new_index[int(target[par])])
+        off_pos.append(T_R[par] @ kin["link_offset_pos"][i] + T_p[par])
+        off_quat.append(matrix_to_quat(T_R[par] @ Ro))
+    out["link_parent"] = np.array(parent, dtype=np.int32)
+    out["link_offset_pos"] = np.array(off_pos, dtype=np.float64).reshape(-1, 3)
+    out["link_offset_quat"] = np.array(off_quat, dtype=np.float64).reshape(-1, 4)
+    out["link_joint"] = np.array([kin["link_joint"][i] for i in keep], dtype=np.int32)
+    g_link = np.asarray(kin["geom_link"], dtype=np.int64)
+    g_pos = np.array(kin["geom_pos"], dtype=np.float64).reshape(-1, 3)
+    g_quat = np.array(kin["geom_quat"], dtype=np.float64).reshape(-1, 4)
+    for g in range(len(g_link)):
+        li = int(g_link[g])
+        R, p = T_R[li], T_p[li]
+        g_pos[g] = R @ g_pos[g] + p
+        g_quat[g] = matrix_to_quat(R @ quat_to_matrix(g_quat[g]))
+        g_link[g] = new_index[int(target[li])]
+    out["geom_link"] = g_link.astype(np.int32)
+    out["geom_pos"], out["geom_quat"] = g_pos, g_quat
+    visuals = []
+    for v in kin["visual_refs"]:
+        li = int(v["link"])
+        R, p = T_R[li], T_p[li]
+        v = dict(v)
+        v["pos"] = R @ np.asarray(v["pos"], dtype=np.float64) + p
+        v["quat"] = quat_mul_wxyz(_xyzw_to_wxyz(matrix_to_quat(R)), np.asarray(v["quat"], dtype=np.float64))
+        v["link"] = new_index[int(target[li])]
+        visuals.append(v)
+    out["visual_refs"] = visuals
+    for key in ("mesh_collision_refs",):
+        if key in kin:
+            refs = []
+            for v in kin[key]:
+                li = int(v["link"])
+                R, p = T_R[li], T_p[li]
+                v = dict(v)
+                v["pos"] = R @ np.asarray(v["pos"], dtype=np.float64) + p
+                v["quat"] = quat_mul_wxyz(_xyzw_to_wxyz(matrix_to_quat(R)), np.asarray(v["quat"], dtype=np.float64))
+                v["link"] = new_index[int(target[li])]
+                refs.append(v)
+            out[key] = refs
+    out["merged_into"] = {names[i]: names[int(target[i])] for i in range(L) if target[i] != i}
+    return out
+
+
+# --- primitive fitting ----------------------------------------------------------------------------------------
+
+
+def fit_primitive(points: np.ndarray, shape: FitShape = FitShape.AUTO):
+    """A box or capsule around points (N, 3) in their principal frame: (GeomType, pos, quat xyzw, size).
+
+    Box: the points' extents along their principal axes (half extents as ``size``). Capsule: along the principal
+    axis of largest variance, radius = the largest distance from the axis, caps ending at the extreme points along
+    it. ``AUTO`` takes the one with the smaller volume.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    mean = points.mean(axis=0)
+    cov = np.cov((points - mean).T) if len(points) > 2 else np.eye(3)
+    _, vecs = np.linalg.eigh(cov)  # ascending variance: z is the principal axis
+    R = vecs.copy()
+    if np.linalg.det(R) < 0:
+        R[:, 0] = -R[:, 0]
+    u = (points - mean) @ R
+    mid = (u.min(axis=0) + u.max(axis=0)) / 2
+    half = np.maximum((u.max(axis=0) - u.min(axis=0)) / 2, 5e-4)
+    box = (GeomType.BOX, mean + R @ mid, matrix_to_quat(R), half)
+    v = u - mid
+    radius = max(float(np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2).max()), 5e-4)
+    hl = max(float(np.abs(v[:, 2]).max()) - radius, 0.0)
+    cap = (GeomType.CAPSULE, mean + R @ mid, matrix_to_quat(R), np.array([radius, hl, 0.0]))
+    if shape == FitShape.BOX:
+        return box
+    if shape == FitShape.CAPSULE:
+        return cap
+    v_box = 8 * float(np.prod(half))
+    v_cap = math.pi * radius**2 * 2 * hl + 4 / 3 * math.pi * radius**3
+    return box if v_box <= v_cap else cap
+
+
+def _mesh_points(refs) -> tuple[np.ndarray, list[str]]:
+    import trimesh
+
+    pts, files = [], []
+    for v in refs:
+        try:
+            mesh = trimesh.load(v["file"], force="mesh")
+        except Exception as e:  # trimesh raises many types
+            raise InputError(v["file"], f"cannot read mesh ({' '.join(str(e).split())})") from None
+        verts = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(v.get("scale", [1, 1, 1]), dtype=np.float64)
+        if len(verts) == 0:
+            continue
+        R = quat_to_matrix(np.roll(np.asarray(v["quat"], dtype=np.float64), -1))
+        pts.append(verts @ R.T + np.asarray(v["pos"], dtype=np.float64))
+        files.append(v.get("mesh") or os.path.basename(v["file"]))
+    return (np.concatenate(pts) if pts else np.zeros((0, 3))), files
+
+
+def fit_missing_collision(kin: dict, shape: FitShape) -> list[dict]:
+    """``fitted_collision`` entries: one primitive for each link that has no collision primitive but has meshes
+    (its collision meshes if the file gives any, else its visual meshes)."""
+    has = set(int(i) for i in kin["geom_link"])
+    out = []
+    for li, name in enumerate(kin["link_names"]):
+        if li in has:
+            continue
+        for source in ("mesh_collision_refs", "visual_refs"):
+            refs = [v for v in kin.get(source, []) if int(v["link"]) == li]
+            if refs:
+                break
+        if not refs:
+            continue
+        pts, files = _mesh_points(refs)
+        if len(pts) < 4:
+            continue
+        t, pos, quat, size = fit_primitive(pts, shape)
+        out.append(dict(link=name, type=GeomType(t).name.lower(), pos=_rnd(pos), quat=_rnd(quat), size=_rnd(size),
+                        fitted_to=("collision meshes " if source == "mesh_collision_refs" else "visual meshes ")
+                        + ", ".join(sorted(set(files)))))
+    return out
+
+
+def add_fitted_collision(kin: dict, entries: list, where: str) -> dict:
+    """The kinematics dict with the spec's ``fitted_collision`` primitives appended."""
+    if not entries:
+        return kin
+    kin = dict(kin)
+    names = list(kin["link_names"])
+    g_names, g_link, g_type = list(kin["geom_names"]), list(kin["geom_link"]), list(kin["geom_type"])
+    g_pos, g_quat, g_size = list(kin["geom_pos"]), list(kin["geom_quat"]), list(kin["geom_size"])
+    for k, e in enumerate(entries):
+        try:
+            li = names.index(e["link"])
+            t = GeomType[str(e["type"]).upper()]
+            pos, quat, size = (np.asarray(e[f], dtype=np.float64) for f in ("pos", "quat", "size"))
+        except (KeyError, ValueError, TypeError) as err:
+            raise InputError(where, f"fitted_collision entry {k} is malformed ({err})") from None
+        if pos.shape != (3,) or quat.shape != (4,) or size.shape != (3,) or not np.all(np.isfinite(size)):
+            raise InputError(where, f"fitted_collision entry {k} needs pos (3), quat (4, xyzw) and size (3)")
+        g_names.append(f"{e['link']}_fitted")
+        g_link.append(li)
+        g_type.append(int(t))
+        g_pos.append(pos)
+        g_quat.append(quat / np.linalg.norm(quat))
+        g_size.append(size)
+    kin["geom_names"] = tuple(g_names)
+    kin["geom_link"] = np.array(g_link, dtype=np.int32)
+    kin["geom_type"] = np.array(g_type, dtype=np.int32)
+    kin["geom_pos"] = np.array(g_pos, dtype=np.float64).reshape(-1, 3)
+    kin["geom_quat"] = np.array(g_quat, dtype=np.float64).reshape(-1, 4)
+    kin["geom_size"] = np.array(g_size, dtype=np.float64).reshape(-1, 3)
+    return kin
+
+
+def _rnd(a):
+    return np.round(np.asarray(a, dtype=np.float64), 6).tolist()
+
+
+# --- palm frame, open pose ------------------------------------------------------------------------------------
+
+
+class _KinView:
+    """The attributes :func:`~dgn_warp.hands.kinematics.link_transforms` reads, over a kinematics dict."""
+
+    def __init__(self, kin):
+        for key in ("link_parent", "link_offset_pos", "link_offset_quat", "link_joint", "joint_axis", "joint_pos"):
+            setattr(self, key, kin[key])
+        self.num_links = len(kin["link_names"])
+
+
+def closing_sides(lo: np.ndarray, hi: np.ndarray, symmetric_tolerance: float):
+    """(open pose, closing sign per joint): +1 closes toward ``hi``, -1 toward ``lo``, 0 for abduction joints."""
+    q_open = np.clip(0.0, lo, hi)
+    sign = np.zeros(len(lo))
+    for j in range(len(lo)):
+        if lo[j] <= 0 <= hi[j] and abs(lo[j] + hi[j]) <= symmetric_tolerance * (hi[j] - lo[j]):
+            q_open[j] = (lo[j] + hi[j]) / 2
+        else:
+            sign[j] = 1.0 if hi[j] - q_open[j] >= q_open[j] - lo[j] else -1.0
+    return q_open, sign
+
+
+def _geom_centres(kin, q):
+    R, p = link_transforms(_KinView(kin), q)
+    gl = np.asarray(kin["geom_link"], dtype=np.int64)
+    return np.einsum("gij,gj->gi", R[gl], kin["geom_pos"]) + p[gl]
+
+
+def palm_frame(kin: dict, q_open: np.ndarray, sign: np.ndarray, probe: float):
+    """(palm normal, palm centre, how they were found), in the root frame; see the module docstring."""
+    lo, hi = kin["joint_lower"], kin["joint_upper"]
+    q_probe = np.clip(q_open + sign * probe, lo, hi)
+    gl = np.asarray(kin["geom_link"], dtype=np.int64)
+    fingers = gl != 0
+    if not fingers.any() or not sign.any():
+        raise InputError("hand", "cannot find the palm normal: no finger geometry moves when the joints close "
+                                 "(set palm_normal and palm_center in the spec)")
+    motion = (_geom_centres(kin, q_probe) - _geom_centres(kin, q_open))[fingers].mean(axis=0)
+    if not np.linalg.norm(motion) > 1e-9:
+        raise InputError("hand", "cannot find the palm normal: closing the joints does not move the fingers")
+    n = motion / np.linalg.norm(motion)
+    how = "mean motion of the finger geometry when the joints close"
+    palm = [g for g in range(len(gl)) if gl[g] == 0]
+    if not palm:
+        return n, np.zeros(3), how + "; palm centre at the root origin (the root has no geometry)"
+
+    def volume(g):
+        s, t = kin["geom_size"][g], kin["geom_type"][g]
+        return 8 * np.prod(s) if t == GeomType.BOX else 4 / 3 * math.pi * s[0] ** 3 + math.pi * s[0] ** 2 * 2 * s[1]
+
+    g = max(palm, key=volume)
+    Rg = quat_to_matrix(kin["geom_quat"][g])
+    c, s = kin["geom_pos"][g], kin["geom_size"][g]
+    if kin["geom_type"][g] == GeomType.BOX:
+        axes = np.concatenate([Rg.T, -Rg.T])  # the 6 face normals
+        k = int(np.argmax(axes @ n))
+        if axes[k] @ n > math.cos(math.radians(30)):
+            n = axes[k]
+            how += f", snapped to the face normal of palm box '{kin['geom_names'][g]}'"
+        centre = c + n * float(np.abs(Rg.T @ n) @ s)
+    else:
+        centre = c + n * s[0]
+    return n, centre, how + f"; palm centre on the surface of '{kin['geom_names'][g]}'"
+
+
+# --- the spec -------------------------------------------------------------------------------------------------
+
+
+def detect_format(path: str) -> HandFormat:
+    """URDF or MJCF, from the file's root element."""
+    import xml.etree.ElementTree as ET
+
+    if not os.path.isfile(path):
+        raise InputError(path, "hand file not found")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise InputError(path, f"malformed XML ({' '.join(str(e).split())})") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(path, f"cannot read it ({' '.join(str(e).split())})") from None
+    if root.tag == "robot":
+        return HandFormat.URDF
+    if root.tag == "mujoco":
+        return HandFormat.MJCF
+    raise InputError(path, f"not a URDF (<robot>) or MJCF (<mujoco>): the root element is <{root.tag}>")
+
+
+def _first_mjcf_body(path: str) -> str:
+    import xml.etree.ElementTree as ET
+
+    wb = ET.parse(path).getroot().find("worldbody")
+    body = wb.find("body") if wb is not None else None
+    if body is None or not body.get("name"):
+        raise InputError(path, "the MJCF's worldbody has no named body to use as the hand's root")
+    return body.get("name")
+
+
+def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = OnboardConfig(),
+            file_block: dict | None = None, header: dict | None = None) -> dict:
+    """A complete hand spec for the URDF or MJCF at ``path`` (see the module docstring).
+
+    Args:
+        path: the hand's URDF or MJCF.
+        name: the hand's name.
+        spec_path: where the spec will be written (its file paths are stored relative to its folder).
+        config: the choices the file does not determine.
+        file_block: the spec's ``urdf``/``mjcf`` block to use instead of the one derived from ``path`` (built-in
+            hands name their file relative to a package); keys ``urdf`` or ``mjcf``.
+        header: fields put first in the spec (name, description, source, distribution, extra ...).
+    """
+    from . import read_spec_kinematics
+    from .generate import generate
+
+    fmt = detect_format(path)
+    spec = dict(header or {})
+    spec["name"] = name
+    if file_block is None:
+        rel = os.path.relpath(os.path.abspath(path), os.path.dirname(os.path.abspath(spec_path)))
+        if fmt == HandFormat.URDF:
+            file_block = {"urdf": {"file": rel, "mimic_tolerance": config.mimic_tolerance,
+                                   "fit_collision_per_link": True}}
+        else:
+            file_block = {"mjcf": {"file": rel, "root_body": _first_mjcf_body(path), "collision_class": None,
+                                   "visual_class": None, "fit_collision_per_link": True}}
+        spec.setdefault("source", {"file": os.path.abspath(path)})
+    spec.update(file_block)
+    spec["collapse_fixed"] = True
+    kin = read_spec_kinematics(spec, spec_path)
+    n_links_file = len(kin["link_names"]) + len(kin.get("merged_into", {}))
+    fitted = fit_missing_collision(kin, FitShape(config.fit_shape))
+    kin = add_fitted_collision(kin, fitted, spec_path)
+    if len(kin["joint_names"]) == 0:
+        raise InputError(path, "the hand has no revolute or hinge joints below its root")
+    if len(kin["geom_names"]) == 0:
+        raise InputError(path, "the hand has no collision geometry and no meshes to fit it to")
+
+    lo, hi = kin["joint_lower"], kin["joint_upper"]
+    q_open, sign = closing_sides(lo, hi, config.symmetric_tolerance)
+    span = np.where(sign > 0, hi - q_open, q_open - lo)
+    canon = q_open + sign * config.open_fraction * span
+    for f, l, ratio, _ in kin["couplings"]:  # followers follow their leaders
+        canon[f] = np.clip(ratio * canon[l], lo[f], hi[f])
+    normal, centre, how = palm_frame(kin, q_open, sign, config.normal_probe)
+
+    names = kin["link_names"]
+    with_geom = sorted(set(int(i) for i in kin["geom_link"]))
+    # knuckles (links whose own joint is an abduction joint) carry no candidates: they sit behind the fingers
+    knuckle = {i for i in with_geom if kin["link_joint"][i] >= 0 and sign[kin["link_joint"][i]] == 0}
+    contact_links = [names[i] for i in with_geom if (i != 0 or config.palm_contacts) and i not in knuckle]
+    spec["fitted_collision"] = fitted
+    spec["canonical_pose"] = {j: round(float(v), 6) for j, v in zip(kin["joint_names"], canon)}
+    spec["palm_normal"] = _rnd(normal)
+    spec["palm_center"] = _rnd(centre)
+    spec["generator"] = {
+        "num_contacts": config.num_contacts, "seed": config.seed, "grasp_center_offset": config.grasp_center_offset,
+        "facing_cos": config.facing_cos, "sphere_pair_margin": config.sphere_pair_margin,
+        "contact_shapes": ["capsule", "box", "sphere"], "split": "equal", "contact_links": contact_links,
+    }
+    cfg = {f.name: (getattr(config, f.name).value if isinstance(getattr(config, f.name), enum.Enum)
+                    else getattr(config, f.name)) for f in dataclasses.fields(config)}
+    spec["onboarding"] = {
+        "tool": "dgn-warp hand add",
+        "config": cfg,
+        "derived": {
+            "collapse_fixed": f"{n_links_file} links in the file, {len(names)} after merging fixed joints",
+            "fitted_collision": f"{len(fitted)} links had no collision primitive: one {cfg['fit_shape']} "
+                                "primitive fitted to each one's meshes",
+            "closing_side": {j: ("abduction" if s == 0 else ("upper" if s > 0 else "lower"))
+                             for j, s in zip(kin["joint_names"], sign)},
+            "canonical_pose": "abduction joints mid-range; others open_fraction of the closing range from 0",
+            "palm_normal": how,
+            "couplings": [f"{kin['joint_names'][f]} = {r:g} * {kin['joint_names'][l]} (+-{t:g} rad)"
+                          for f, l, r, t in kin["couplings"]],
+            "contact_links": "every link with collision geometry except knuckles (links turned by an abduction "
+                             "joint)" + ("" if config.palm_contacts else " and the palm"),
+        },
+    }
+    spec["generated"] = generate(kin, spec)
+    return spec
+
+
+def write_spec(spec: dict, out: str) -> str:
+    from dgn_warp.io_utils import atomic_write_text
+
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        raise InputError(out, f"output folder {folder} does not exist")
+    if not out.endswith(".json"):
+        raise InputError(out, "a hand spec must be a .json file")
+    atomic_write_text(out, json.dumps(spec, indent=1, ensure_ascii=False) + "\n")
+    return out
