@@ -5,6 +5,7 @@
     dgn-warp eval STAGE [--sheet FILE.png]
     dgn-warp convert IN OUT        (stage <-> DexGraspNet .npy)
     dgn-warp info
+    dgn-warp hand add URDF|MJCF --name NAME [--out SPEC.json]
 
 User mistakes (missing or broken files, unknown hands or devices, bad numbers) print one line naming the thing at
 fault and exit with code 2, leaving no output file behind.
@@ -95,7 +96,62 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--hand", default="shadow", help="the hand the grasps are for")
 
     sub.add_parser("info", help="list built-in hands, objects and devices")
+    _add_hand_parser(sub)
     return ap
+
+
+# --- dgn-warp hand add -----------------------------------------------------------------------------------------
+
+
+def _add_hand_parser(sub) -> None:
+    from dgn_warp.hands.onboard import FitShape, OnboardConfig
+
+    d = OnboardConfig()
+    h = sub.add_parser("hand", help="onboard a hand from its URDF or MJCF")
+    hs = h.add_subparsers(dest="hand_command", required=True)
+    a = hs.add_parser("add", help="write a hand spec for a URDF or MJCF hand (use it with --hand SPEC.json)",
+                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    a.add_argument("file", help="the hand's URDF (.urdf) or MJCF (.xml)")
+    a.add_argument("--name", required=True, help="the hand's name (stored in the spec and in grasp stages)")
+    a.add_argument("--out", default=None, help="the spec to write (default: NAME.json)")
+    a.add_argument("--fit-shape", choices=[f.value for f in FitShape], default=d.fit_shape.value,
+                   help="primitive fitted to each link that has meshes but no collision primitive")
+    a.add_argument("--open-fraction", type=float, default=d.open_fraction,
+                   help="canonical flexion of the closing joints, as a fraction of their closing range")
+    a.add_argument("--num-contacts", type=_positive_int, default=d.num_contacts, help="contact candidates")
+    a.add_argument("--no-palm-contacts", action="store_true", help="no contact candidates on the palm")
+    a.add_argument("--seed", type=int, default=d.seed, help="seed of the candidate sampling")
+
+
+def cmd_hand(a) -> int:
+    from dgn_warp.hands.onboard import FitShape, OnboardConfig, onboard, write_spec
+
+    if not 0 <= a.open_fraction <= 1:
+        raise InputError("--open-fraction", f"must lie in [0, 1], got {a.open_fraction}")
+    if not a.name or any(c in a.name for c in "/\\"):
+        raise InputError("--name", f"'{a.name}' is not a usable hand name")
+    out = a.out or f"{a.name}.json"
+    if not out.endswith(".json"):
+        raise InputError(out, "a hand spec must be a .json file")
+    config = OnboardConfig(fit_shape=FitShape(a.fit_shape), open_fraction=a.open_fraction,
+                           num_contacts=a.num_contacts, palm_contacts=not a.no_palm_contacts, seed=a.seed)
+    spec = onboard(a.file, name=a.name, spec_path=out, config=config)
+    write_spec(spec, out)
+    g, d = spec["generated"], spec["onboarding"]["derived"]
+    rows = [
+        ("hand", f"{a.name}: {len(spec['canonical_pose'])} joints ({d['collapse_fixed']})"),
+        ("collision", d["fitted_collision"]),
+        ("palm normal", f"{spec['palm_normal']} ({d['palm_normal']})"),
+        ("couplings", ", ".join(d["couplings"]) or "none"),
+        ("generated", f"{len(g['contact_points'])} contact candidates on {len(set(g['contact_links']))} links, "
+                      f"{len(g['sphere_radii'])} penetration spheres"),
+        ("spec", f"{out} (use: dgn-warp synth --hand {out})"),
+    ]
+    print(_fmt_table(rows))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------------------------
 
 
 def _default_out(object_arg: str) -> str:
@@ -296,8 +352,14 @@ def cmd_info(a) -> int:
     from dgn_warp.hands import builtin_hands
     from dgn_warp.objects import builtin_objects
 
+    from dgn_warp.hands.builtin import extra_status
+
     wp.init()
-    print("hands:   " + ", ".join(builtin_hands()))
+    hands = []
+    for name in builtin_hands():
+        extra, ok = extra_status(name)
+        hands.append(name if extra is None else f"{name} ({'installed' if ok else f'needs dgn-warp[{extra}]'})")
+    print("hands:   " + ", ".join(hands))
     print("objects: " + ", ".join(builtin_objects()))
     print("devices: " + ", ".join(str(d) for d in wp.get_devices()))
     return 0
@@ -310,7 +372,7 @@ def main(argv=None) -> int:
     wp.config.log_level = wp.LOG_WARNING  # compile times are reported in our own summary
     try:
         commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
-                    "info": cmd_info}
+                    "info": cmd_info, "hand": cmd_hand}
         return commands[args.command](args)
     except InputError as e:
         print(f"dgn-warp: error: {e}", file=sys.stderr)

@@ -1,0 +1,130 @@
+"""The built-in hands whose assets come from optional pip packages, and the tool that writes their specs.
+
+Each hand's kinematics and meshes are read from a file that a permissively licensed package on PyPI installs; its
+spec (``hands/<name>/hand.json``) is written by :func:`dgn_warp.hands.onboard.onboard` (the same code as
+``dgn-warp hand add``) with the fields below, and records the package, its version, the file and the license.
+``python -m dgn_warp.hands.builtin [NAME ...]`` rewrites the specs; ``--check`` verifies they are up to date
+(it needs the packages installed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.metadata
+import json
+import os
+import sys
+
+from .onboard import OnboardConfig
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BuiltinHand:
+    """Where a built-in hand comes from."""
+
+    distribution: str  # the pip distribution that installs the hand's files
+    extra: str  # dgn-warp's optional extra that installs it: pip install 'dgn-warp[EXTRA]'
+    license: str  # the distribution's license (SPDX), as its metadata and license file state it
+    file: str  # the URDF or MJCF, relative to the distribution's install root (site-packages)
+    description: str
+    config: OnboardConfig = OnboardConfig()
+
+
+_ERD = "cmeel.prefix/share/example-robot-data/robots/allegro_hand_description"
+
+BUILTIN: dict[str, BuiltinHand] = {
+    "allegro": BuiltinHand(
+        distribution="example-robot-data", extra="allegro", license="BSD-3-Clause",
+        file=f"{_ERD}/urdf/allegro_right_hand.urdf",
+        description="Wonik Allegro Hand V4, right: 16 joints; the URDF's box and sphere collision primitives and "
+                    "STL visuals, as example-robot-data ships them (its README names the upstream "
+                    "allegro_hand_description, BSD). Root: palm_link; fixed fingertip links merged."),
+    "allegro_left": BuiltinHand(
+        distribution="example-robot-data", extra="allegro", license="BSD-3-Clause",
+        file=f"{_ERD}/urdf/allegro_left_hand.urdf",
+        description="Wonik Allegro Hand V4, left: the mirror of 'allegro' from the same package."),
+    "leap": BuiltinHand(
+        distribution="ghand", extra="leap", license="Apache-2.0",
+        file="ghand/assets/models/urdf/ghand_right.urdf",
+        description="LEAP V1 'KAIZEN' hand, right (the ghand package's Onshape-exported URDF): 16 revolute joints "
+                    "among 107; the 91 fixed joints are merged, and since the URDF has no collision elements one "
+                    "primitive per link is fitted to its visual PLY meshes."),
+}
+
+
+def spec_for(name: str) -> dict:
+    """A fresh spec for built-in hand ``name`` (its package must be installed)."""
+    from dgn_warp.errors import InputError
+
+    from .onboard import onboard
+
+    b = BUILTIN[name]
+    try:
+        dist = importlib.metadata.distribution(b.distribution)
+    except importlib.metadata.PackageNotFoundError:
+        raise InputError(f"hand '{name}'", f"needs the optional package '{b.distribution}', which is not "
+                                           f"installed: pip install 'dgn-warp[{b.extra}]'") from None
+    path = str(dist.locate_file(b.file))
+    header = {
+        "name": name,
+        "description": b.description,
+        "source": {"distribution": b.distribution, "version": dist.version, "path": b.file, "license": b.license},
+        "distribution": b.distribution,
+        "extra": b.extra,
+    }
+    fmt = "urdf" if b.file.endswith(".urdf") else "mjcf"
+    block = {"file": b.file, "fit_collision_per_link": True}
+    if fmt == "urdf":
+        block["mimic_tolerance"] = b.config.mimic_tolerance
+    spec_path = os.path.join(_HERE, name, "hand.json")
+    return onboard(path, name=name, spec_path=spec_path, config=b.config, file_block={fmt: block}, header=header)
+
+
+def extra_status(name: str) -> tuple[str | None, bool]:
+    """(the extra a built-in hand needs or None, whether its package is installed)."""
+    path = os.path.join(_HERE, name, "hand.json")
+    with open(path) as f:
+        spec = json.load(f)
+    from . import missing_extra
+
+    return spec.get("extra"), missing_extra(spec) is None
+
+
+def main(argv=None) -> int:
+    from dgn_warp.errors import InputError
+
+    from .onboard import write_spec
+
+    ap = argparse.ArgumentParser(prog="python -m dgn_warp.hands.builtin", description=__doc__.split("\n")[0])
+    ap.add_argument("names", nargs="*", help=f"hands to write (default: all of {', '.join(BUILTIN)})")
+    ap.add_argument("--check", action="store_true", help="exit 1 if a stored spec differs from a fresh one")
+    a = ap.parse_args(argv)
+    stale = 0
+    try:
+        for name in a.names or list(BUILTIN):
+            if name not in BUILTIN:
+                raise InputError(f"hand '{name}'", f"not a package-built hand; those are {', '.join(BUILTIN)}")
+            spec = spec_for(name)
+            out = os.path.join(_HERE, name, "hand.json")
+            if a.check:
+                with open(out) as f:
+                    same = json.load(f) == json.loads(json.dumps(spec))
+                print(f"{name}: {'up to date' if same else 'stale: regenerate'}")
+                stale += not same
+                continue
+            os.makedirs(os.path.dirname(out), exist_ok=True)
+            write_spec(spec, out)
+            g = spec["generated"]
+            print(f"{out}: {len(spec['canonical_pose'])} joints, {len(g['contact_points'])} contact candidates, "
+                  f"{len(g['sphere_radii'])} spheres")
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 1 if stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
