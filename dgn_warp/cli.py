@@ -121,6 +121,8 @@ def _add_hand_parser(sub) -> None:
     a.add_argument("--num-contacts", type=_positive_int, default=d.num_contacts, help="contact candidates")
     a.add_argument("--no-palm-contacts", action="store_true", help="no contact candidates on the palm")
     a.add_argument("--seed", type=int, default=d.seed, help="seed of the candidate sampling")
+    a.add_argument("--pose", action="append", default=[], metavar="JOINT=RAD",
+                   help="set one joint of the canonical pose (repeatable), e.g. to oppose a thumb")
 
 
 def cmd_hand(a) -> int:
@@ -133,8 +135,18 @@ def cmd_hand(a) -> int:
     out = a.out or f"{a.name}.json"
     if not out.endswith(".json"):
         raise InputError(out, "a hand spec must be a .json file")
+    overrides = []
+    for item in a.pose:
+        joint, _, value = item.rpartition("=")
+        try:
+            overrides.append((joint, float(value)))
+        except ValueError:
+            raise InputError(f"--pose {item}", "expected JOINT=RADIANS") from None
+        if not joint:
+            raise InputError(f"--pose {item}", "expected JOINT=RADIANS")
     config = OnboardConfig(fit_shape=FitShape(a.fit_shape), open_fraction=a.open_fraction,
-                           num_contacts=a.num_contacts, palm_contacts=not a.no_palm_contacts, seed=a.seed)
+                           num_contacts=a.num_contacts, palm_contacts=not a.no_palm_contacts, seed=a.seed,
+                           pose_overrides=tuple(overrides))
     spec = onboard(a.file, name=a.name, spec_path=out, config=config)
     write_spec(spec, out)
     g, d = spec["generated"], spec["onboarding"]["derived"]

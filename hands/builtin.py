@@ -34,6 +34,10 @@ class BuiltinHand:
 
 
 _ERD = "cmeel.prefix/share/example-robot-data/robots/allegro_hand_description"
+# The Allegro thumb's rest range (joint_12.0 >= 0.263) keeps it in the palm's plane; turned to 1.1 rad it opposes the
+# fingers as the ShadowHand's canonical thumb does (measured on the mug, 1000 steps: 3 of 32 grasps pass the filter
+# against 0 of 32 with the rule's thumb).
+_ALLEGRO = OnboardConfig(pose_overrides=(("joint_12.0", 1.1), ("joint_13.0", 0.2)))
 
 BUILTIN: dict[str, BuiltinHand] = {
     "allegro": BuiltinHand(
@@ -41,11 +45,13 @@ BUILTIN: dict[str, BuiltinHand] = {
         file=f"{_ERD}/urdf/allegro_right_hand.urdf",
         description="Wonik Allegro Hand V4, right: 16 joints; the URDF's box and sphere collision primitives and "
                     "STL visuals, as example-robot-data ships them (its README names the upstream "
-                    "allegro_hand_description, BSD). Root: palm_link; fixed fingertip links merged."),
+                    "allegro_hand_description, BSD). Root: palm_link; fixed fingertip links merged.",
+        config=_ALLEGRO),
     "allegro_left": BuiltinHand(
         distribution="example-robot-data", extra="allegro", license="BSD-3-Clause",
         file=f"{_ERD}/urdf/allegro_left_hand.urdf",
-        description="Wonik Allegro Hand V4, left: the mirror of 'allegro' from the same package."),
+        description="Wonik Allegro Hand V4, left: the mirror of 'allegro' from the same package.",
+        config=_ALLEGRO),
     "leap": BuiltinHand(
         distribution="ghand", extra="leap", license="Apache-2.0",
         file="ghand/assets/models/urdf/ghand_right.urdf",

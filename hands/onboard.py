@@ -61,7 +61,7 @@ class OnboardConfig:
     """The choices ``hand add`` makes that the hand's file cannot (each one is recorded in the spec)."""
 
     fit_shape: FitShape = FitShape.AUTO  # primitive fitted to links without collision primitives
-    open_fraction: float = 0.15  # [fraction of the closing range] canonical flexion of closing joints
+    open_fraction: float = 0.25  # [fraction of the closing range] canonical flexion of closing joints
     symmetric_tolerance: float = 0.25  # |lo + hi| <= this * (hi - lo): an abduction joint (no closing side)
     normal_probe: float = 0.1  # [rad] closing motion used to find the palm normal
     num_contacts: int = 100  # contact candidates, split equally over the contact links
@@ -71,6 +71,8 @@ class OnboardConfig:
     sphere_pair_margin: float = 0.002  # [m] sphere pairs closer than this in the canonical pose are not tested
     mimic_tolerance: float = 0.01  # [rad] |q_follower - ratio * q_leader| allowed for mimic couplings
     seed: int = 0
+    # [rad] (joint, angle) pairs that replace the rule's canonical angle (e.g. to oppose a thumb)
+    pose_overrides: tuple[tuple[str, float], ...] = ()
 
 
 # --- fixed-joint collapse -------------------------------------------------------------------------------------
@@ -409,6 +411,14 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
     q_open, sign = closing_sides(lo, hi, config.symmetric_tolerance)
     span = np.where(sign > 0, hi - q_open, q_open - lo)
     canon = q_open + sign * config.open_fraction * span
+    for j, v in config.pose_overrides:
+        if j not in kin["joint_names"]:
+            raise InputError(f"pose override '{j}'", f"the hand has no such joint; its joints are "
+                                                      f"{', '.join(kin['joint_names'])}")
+        k = kin["joint_names"].index(j)
+        if not lo[k] <= v <= hi[k]:
+            raise InputError(f"pose override '{j}={v:g}'", f"outside the joint's range [{lo[k]:g}, {hi[k]:g}]")
+        canon[k] = v
     for f, l, ratio, _ in kin["couplings"]:  # followers follow their leaders
         canon[f] = np.clip(ratio * canon[l], lo[f], hi[f])
     normal, centre, how = palm_frame(kin, q_open, sign, config.normal_probe)
@@ -429,6 +439,7 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
     }
     cfg = {f.name: (getattr(config, f.name).value if isinstance(getattr(config, f.name), enum.Enum)
                     else getattr(config, f.name)) for f in dataclasses.fields(config)}
+    cfg["pose_overrides"] = {j: v for j, v in config.pose_overrides}
     spec["onboarding"] = {
         "tool": "dgn-warp hand add",
         "config": cfg,
@@ -438,7 +449,9 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
                                 "primitive fitted to each one's meshes",
             "closing_side": {j: ("abduction" if s == 0 else ("upper" if s > 0 else "lower"))
                              for j, s in zip(kin["joint_names"], sign)},
-            "canonical_pose": "abduction joints mid-range; others open_fraction of the closing range from 0",
+            "canonical_pose": "abduction joints mid-range; others open_fraction of the closing range from 0"
+                              + ("; pose_overrides set " + ", ".join(j for j, _ in config.pose_overrides)
+                                 if config.pose_overrides else ""),
             "palm_normal": how,
             "couplings": [f"{kin['joint_names'][f]} = {r:g} * {kin['joint_names'][l]} (+-{t:g} rad)"
                           for f, l, r, t in kin["couplings"]],

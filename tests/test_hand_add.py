@@ -166,7 +166,7 @@ def test_palm_frame_open_pose_and_couplings_from_the_file(added):
                      "f2_j2": "upper", "th_j1": "upper", "th_j2": "upper"}
     q = dict(zip(hand.joint_names, hand.canonical_joints))
     assert q["f1_abd"] == pytest.approx(0.0)
-    assert q["f1_j1"] == pytest.approx(0.15 * 1.5) and q["th_j2"] == pytest.approx(0.15 * 1.4)
+    assert q["f1_j1"] == pytest.approx(0.25 * 1.5) and q["th_j2"] == pytest.approx(0.25 * 1.4)
     (f, l, ratio, tol), = hand.couplings
     assert (hand.joint_names[f], hand.joint_names[l], ratio) == ("f2_j2", "f2_j1", 1.0)
     assert abs(q["f2_j2"] - q["f2_j1"]) <= tol
@@ -247,6 +247,20 @@ def test_closing_sides_rule():
     q, s = closing_sides(lo, hi, 0.25)
     np.testing.assert_allclose(s, [0, 1, -1, 1, -1])
     np.testing.assert_allclose(q, [0, 0, 0, 0.263, -0.2])
+
+
+def test_pose_override_is_applied_and_recorded(tmp_path, capsys):
+    urdf = _write_box_hand(tmp_path)
+    spec = tmp_path / "b.json"
+    assert main(["hand", "add", str(urdf), "--name", "b", "--out", str(spec), "--pose", "th_j1=1.0"]) == 0
+    data = json.loads(spec.read_text())
+    assert data["canonical_pose"]["th_j1"] == 1.0 and data["onboarding"]["config"]["pose_overrides"] == {"th_j1": 1.0}
+    assert load_hand(str(spec)).canonical_joints[load_hand(str(spec)).joint_names.index("th_j1")] == 1.0
+    for bad, why in (("th_j1=9", "outside the joint's range"), ("nope=0.1", "no such joint"), ("th_j1", "JOINT=")):
+        assert main(["hand", "add", str(urdf), "--name", "b", "--out", str(tmp_path / "c.json"), "--pose", bad]) == 2
+        err = capsys.readouterr().err
+        assert why in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "c.json").exists()
 
 
 @pytest.mark.parametrize("case", ["missing", "not_xml", "not_a_hand", "no_joints", "bad_fraction", "bad_out"])

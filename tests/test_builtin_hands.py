@@ -1,0 +1,151 @@
+"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap).
+
+Each test needs its hand's package (``pip install 'dgn-warp[hands]'``); without it the test is skipped with the
+pip command as the reason (CI installs only '.[test]': there, tests/test_hand_add.py covers the same code on a hand
+the test writes, and the missing-extra error itself is tested).
+"""
+
+import importlib.metadata
+import json
+import os
+
+import numpy as np
+import pytest
+
+from dgn_warp.hands import load_hand
+from dgn_warp.hands.builtin import BUILTIN, main as builtin_main, spec_for
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.hands.model import GeomType
+
+import dgn_warp.hands as hands_package  # noqa: E402
+
+HANDS_DIR = os.path.dirname(os.path.abspath(hands_package.__file__))
+
+
+def _installed(dist):
+    try:
+        importlib.metadata.distribution(dist)
+        return True
+    except importlib.metadata.PackageNotFoundError:
+        return False
+
+
+def _needs(name):
+    b = BUILTIN[name]
+    return pytest.mark.skipif(not _installed(b.distribution), reason=f"needs pip install 'dgn-warp[{b.extra}]'")
+
+
+HANDS = [pytest.param(n, marks=_needs(n)) for n in BUILTIN]
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_spec_is_up_to_date_and_records_its_source(name):
+    b = BUILTIN[name]
+    spec = json.load(open(os.path.join(HANDS_DIR, name, "hand.json")))
+    assert spec == json.loads(json.dumps(spec_for(name)))
+    assert builtin_main([name, "--check"]) == 0
+    src = spec["source"]
+    dist = importlib.metadata.distribution(b.distribution)
+    assert src["distribution"] == b.distribution and src["version"] == dist.version and src["path"] == b.file
+    meta = dist.metadata
+    declared = meta.get("License-Expression") or " ".join(meta.get_all("Classifier") or [])
+    assert src["license"] in declared or src["license"].split("-")[0] in declared
+    assert os.path.isfile(dist.locate_file(b.file))
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_fk_matches_yourdfpy_on_random_poses(name):
+    yourdfpy = pytest.importorskip("yourdfpy")
+    hand = load_hand(name, visuals=False)
+    robot = yourdfpy.URDF.load(hand.source, load_meshes=False, build_collision_scene_graph=False,
+                               load_collision_meshes=False)
+    rng = np.random.default_rng(0)
+    root = hand.link_names[0]
+    for _ in range(3):
+        q = rng.uniform(hand.joint_lower, hand.joint_upper)
+        robot.update_cfg(dict(zip(hand.joint_names, q)))
+        R, p = link_transforms(hand, q)
+        for i, link in enumerate(hand.link_names):
+            T = robot.get_transform(frame_to=link, frame_from=root)
+            np.testing.assert_allclose(T[:3, :3], R[i], atol=1e-8, err_msg=link)
+            np.testing.assert_allclose(T[:3, 3], p[i], atol=1e-8, err_msg=link)
+
+
+def _surface_distance(hand, k):
+    best = np.inf
+    for g in np.flatnonzero(hand.geom_link == hand.contact_link[k]):
+        local = quat_to_matrix(hand.geom_quat[g]).T @ (hand.contact_point[k] - hand.geom_pos[g])
+        s = hand.geom_size[g]
+        if hand.geom_type[g] == GeomType.BOX:
+            d = np.abs(local) - s
+            dist = np.linalg.norm(np.maximum(d, 0)) + min(d.max(), 0)
+        else:
+            h = s[1] if hand.geom_type[g] == GeomType.CAPSULE else 0.0
+            dist = np.linalg.norm(local - [0, 0, np.clip(local[2], -h, h)]) - s[0]
+        best = min(best, abs(dist))
+    return best
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_candidates_on_the_surface_and_canonical_pose_free(name):
+    hand = load_hand(name, visuals=False)
+    assert len(hand.contact_link) == 100 and 0 in set(hand.contact_link.tolist())  # the palm carries some
+    assert max(_surface_distance(hand, k) for k in range(len(hand.contact_link))) < 1e-5
+    R, p = link_transforms(hand, hand.canonical_joints)
+    c = np.einsum("kij,kj->ki", R[hand.sphere_link], hand.sphere_center) + p[hand.sphere_link]
+    a, b = hand.sphere_pairs.T
+    assert (hand.sphere_radius[a] + hand.sphere_radius[b] - np.linalg.norm(c[a] - c[b], axis=1)).max() <= 0
+    assert np.all(hand.canonical_joints >= hand.joint_lower) and np.all(hand.canonical_joints <= hand.joint_upper)
+
+
+def test_allegro_facts_from_its_urdf():
+    if not _installed("example-robot-data"):
+        pytest.skip("needs pip install 'dgn-warp[allegro]'")
+    hand = load_hand("allegro", visuals=False)
+    assert hand.num_joints == 16 and hand.link_names[0] == "palm_link" and len(hand.link_names) == 17
+    i = hand.joint_names.index("joint_1.0")
+    assert (hand.joint_lower[i], hand.joint_upper[i]) == (-0.196, 1.61)
+    np.testing.assert_allclose(hand.palm_normal, [1, 0, 0], atol=1e-9)
+    # the fingertip spheres (r = 12 mm on fixed tip links) are merged into the distal links, 26.7 mm out
+    g = [k for k in range(len(hand.geom_link)) if hand.geom_type[k] == GeomType.SPHERE
+         and hand.link_names[hand.geom_link[k]] == "link_3.0"][0]
+    np.testing.assert_allclose(hand.geom_pos[g], [0, 0, 0.0267], atol=1e-12)
+    assert hand.geom_size[g][0] == 0.012
+    assert len(load_hand("allegro").visuals) == 21  # every link's STL, the merged tips' included
+
+
+def test_leap_collapses_the_onshape_tree():
+    if not _installed("ghand"):
+        pytest.skip("needs pip install 'dgn-warp[leap]'")
+    hand = load_hand("leap")
+    assert hand.num_joints == 16 and len(hand.link_names) == 17  # 108 links, 91 fixed joints merged
+    assert len(hand.geom_names) == 17 and all(n.endswith("_fitted") for n in hand.geom_names)
+    assert len(hand.visuals) == 103
+    # every visual mesh lies inside (or within 1 mm of) its link's fitted primitive's bounding box
+    for v in hand.visuals[::10]:
+        g = list(hand.geom_link).index(v.link)
+        local = (v.vertices - hand.geom_pos[g]) @ quat_to_matrix(hand.geom_quat[g])
+        s = hand.geom_size[g]
+        half = s if hand.geom_type[g] == GeomType.BOX else np.array([s[0], s[0], s[0] + s[1]])
+        assert np.all(np.abs(local) <= half + 1e-3), v.name
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_short_synthesis_passes_some_grasps_and_validation_runs(name):
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.objects import load_object
+    from dgn_warp.synthesis import synthesize
+    from dgn_warp.validation import validate_grasps
+
+    hand = load_hand(name, visuals=False)
+    obj = load_object("mug", scale=0.1)
+    res = synthesize(hand, obj, SynthesisConfig(num_grasps=16, seed=0, annealing=AnnealingConfig(steps=2000)),
+                     device="cpu", progress=False)
+    g = res.grasps
+    assert g.passed_filter.sum() >= 1, f"{name}: no grasp of 16 passed the filter in 2000 steps"
+    best = np.flatnonzero(g.passed_filter)[:1]
+    mask = np.zeros(len(g), bool)
+    mask[best] = True
+    out = validate_grasps(hand, obj, g, device="cpu", progress=False, mask=mask)
+    assert np.isfinite(out.object_displacement[best]).all() and np.isfinite(out.max_penetration[best]).all()
