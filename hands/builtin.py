@@ -58,6 +58,16 @@ BUILTIN: dict[str, BuiltinHand] = {
         description="LEAP V1 'KAIZEN' hand, right (the ghand package's Onshape-exported URDF): 16 revolute joints "
                     "among 107; the 91 fixed joints are merged, and since the URDF has no collision elements one "
                     "primitive per link is fitted to its visual PLY meshes."),
+    "ability": BuiltinHand(
+        distribution="robosuite-models", extra="ability", license="MIT",
+        file="robosuite_models/assets/grippers/ability_right_hand.xml",
+        description="PSYONIC Ability Hand, right, as robosuite-models ships it (MJCF): 10 hinge joints; its box and "
+                    "sphere collision geoms are kept, and links whose collision is a mesh get a fitted primitive."),
+    "schunk_svh": BuiltinHand(
+        distribution="robosuite-models", extra="schunk_svh", license="MIT",
+        file="robosuite_models/assets/grippers/schunk_svh_right_hand.xml",
+        description="Schunk SVH five-finger hand, right, as robosuite-models ships it (MJCF): 20 hinge joints, none "
+                    "coupled in the file; links whose collision is a mesh get a fitted primitive."),
 }
 
 
@@ -82,9 +92,12 @@ def spec_for(name: str) -> dict:
         "extra": b.extra,
     }
     fmt = "urdf" if b.file.endswith(".urdf") else "mjcf"
-    block = {"file": b.file, "fit_collision_per_link": True}
     if fmt == "urdf":
-        block["mimic_tolerance"] = b.config.mimic_tolerance
+        block = {"file": b.file, "fit_collision_per_link": True, "mimic_tolerance": b.config.mimic_tolerance}
+    else:
+        from .onboard import _mjcf_block
+
+        block = _mjcf_block(path, b.file)
     spec_path = os.path.join(_HERE, name, "hand.json")
     return onboard(path, name=name, spec_path=spec_path, config=b.config, file_block={fmt: block}, header=header)
 

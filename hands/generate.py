@@ -164,7 +164,8 @@ def generate(kin: dict, spec: dict) -> dict:
             local, rad = np.zeros((1, 3)), [size[0]]
         else:
             ax = np.argsort(size)  # thinnest axis first
-            r = size[ax[0]]
+            # thin plates get spheres no smaller than min_sphere_radius (at most the box's middle half extent)
+            r = max(size[ax[0]], min(float(gen.get("min_sphere_radius", 0.0)), size[ax[1]]))
             na = max(1, int(math.ceil(size[ax[1]] / r)))
             nb = max(1, int(math.ceil(size[ax[2]] / r)))
             local = []

@@ -118,7 +118,7 @@ def read_mjcf(path: str, *, root_body: str, collision_class: str | None, visual_
     link_names, parent, off_pos, off_quat, link_joint = [], [], [], [], []
     j_names, j_axis, j_pos, j_lo, j_hi = [], [], [], [], []
     g_names, g_link, g_type, g_pos, g_quat, g_size = [], [], [], [], [], []
-    visuals = []
+    visuals, mesh_refs = [], []
 
     def visit(body, parent_idx, is_root):
         idx = len(link_names)
@@ -160,13 +160,20 @@ def read_mjcf(path: str, *, root_body: str, collision_class: str | None, visual_
             gcls = g.get("class")
             gtype = g.get("type", "sphere")
             gw = f"{path}: geom '{g.get('name')}'"
-            if visual_class is not None and gcls == visual_class and g.get("mesh"):
+            no_contact = g.get("contype", "1") == "0" and g.get("conaffinity", "1") == "0"
+            is_visual = (gcls == visual_class) if visual_class is not None else no_contact
+            if is_visual and g.get("mesh"):
                 visuals.append(dict(link=idx, name=g.get("name") or g.get("mesh"), mesh=g.get("mesh"),
                                     pos=_floats(g.get("pos", "0 0 0"), 3, gw),
                                     quat=_orientation_wxyz(g, gw, angle_scale)))
                 continue
             is_coll = (gcls == collision_class) if collision_class is not None else (
                 g.get("contype", "1") != "0" or g.get("conaffinity", "1") != "0")
+            if is_coll and gtype == "mesh" and g.get("mesh"):
+                mesh_refs.append(dict(link=idx, name=g.get("name") or g.get("mesh"), mesh=g.get("mesh"),
+                                      pos=_floats(g.get("pos", "0 0 0"), 3, gw),
+                                      quat=_orientation_wxyz(g, gw, angle_scale)))
+                continue
             if not is_coll or gtype not in ("capsule", "box", "sphere"):
                 continue
             if g.get("fromto") is not None:
@@ -190,9 +197,9 @@ def read_mjcf(path: str, *, root_body: str, collision_class: str | None, visual_
     visit(root, -1, True)
 
     mesh_dir = mesh_dir or os.path.dirname(path)
-    for v in visuals:
+    for v in visuals + mesh_refs:
         if v["mesh"] not in meshes:
-            raise InputError(path, f"visual geom '{v['name']}' uses unknown mesh '{v['mesh']}'")
+            raise InputError(path, f"geom '{v['name']}' uses unknown mesh '{v['mesh']}'")
         f, scale = meshes[v["mesh"]]
         v["file"] = os.path.join(mesh_dir, f)
         v["scale"] = scale
@@ -212,4 +219,4 @@ def read_mjcf(path: str, *, root_body: str, collision_class: str | None, visual_
     return tree_arrays(link_names=link_names, parent=parent, off_pos=off_pos, off_quat=off_quat,
                        link_joint=link_joint, j_names=j_names, j_axis=j_axis, j_pos=j_pos, j_lo=j_lo, j_hi=j_hi,
                        g_names=g_names, g_link=g_link, g_type=g_type, g_pos=g_pos, g_quat=g_quat, g_size=g_size,
-                       visuals=visuals, couplings=couplings)
+                       visuals=visuals, couplings=couplings) | dict(mesh_collision_refs=mesh_refs)

@@ -69,6 +69,7 @@ class OnboardConfig:
     grasp_center_offset: float = 0.05  # [m] the candidates face a point this far in front of the palm centre
     facing_cos: float = 0.3  # a surface point is a candidate if its normal is within acos(this) of the centre
     sphere_pair_margin: float = 0.002  # [m] sphere pairs closer than this in the canonical pose are not tested
+    min_sphere_radius: float = 0.004  # [m] penetration spheres on boxes thinner than this are this large
     mimic_tolerance: float = 0.01  # [rad] |q_follower - ratio * q_leader| allowed for mimic couplings
     seed: int = 0
     # [rad] (joint, angle) pairs that replace the rule's canonical angle (e.g. to oppose a thumb)
@@ -358,14 +359,22 @@ def detect_format(path: str) -> HandFormat:
     raise InputError(path, f"not a URDF (<robot>) or MJCF (<mujoco>): the root element is <{root.tag}>")
 
 
-def _first_mjcf_body(path: str) -> str:
+def _mjcf_block(path: str, rel: str) -> dict:
+    """The spec's ``mjcf`` block for an MJCF: its first worldbody body as the root, its compiler's angle unit and
+    mesh folder; collision geoms are those with contacts enabled, visuals the mesh geoms without."""
     import xml.etree.ElementTree as ET
 
-    wb = ET.parse(path).getroot().find("worldbody")
+    root = ET.parse(path).getroot()
+    wb = root.find("worldbody")
     body = wb.find("body") if wb is not None else None
     if body is None or not body.get("name"):
         raise InputError(path, "the MJCF's worldbody has no named body to use as the hand's root")
-    return body.get("name")
+    comp = root.find("compiler")
+    block = {"file": rel, "root_body": body.get("name"), "collision_class": None, "visual_class": None,
+             "angle": comp.get("angle", "degree") if comp is not None else "degree"}  # MJCF's default is degree
+    if comp is not None and comp.get("meshdir"):
+        block["mesh_dir"] = os.path.join(os.path.dirname(rel), comp.get("meshdir"))
+    return block
 
 
 def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = OnboardConfig(),
@@ -393,8 +402,7 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
             file_block = {"urdf": {"file": rel, "mimic_tolerance": config.mimic_tolerance,
                                    "fit_collision_per_link": True}}
         else:
-            file_block = {"mjcf": {"file": rel, "root_body": _first_mjcf_body(path), "collision_class": None,
-                                   "visual_class": None, "fit_collision_per_link": True}}
+            file_block = {"mjcf": _mjcf_block(path, rel)}
         spec.setdefault("source", {"file": os.path.abspath(path)})
     spec.update(file_block)
     spec["collapse_fixed"] = True
@@ -435,6 +443,7 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
     spec["generator"] = {
         "num_contacts": config.num_contacts, "seed": config.seed, "grasp_center_offset": config.grasp_center_offset,
         "facing_cos": config.facing_cos, "sphere_pair_margin": config.sphere_pair_margin,
+        "min_sphere_radius": config.min_sphere_radius,
         "contact_shapes": ["capsule", "box", "sphere"], "split": "equal", "contact_links": contact_links,
     }
     cfg = {f.name: (getattr(config, f.name).value if isinstance(getattr(config, f.name), enum.Enum)

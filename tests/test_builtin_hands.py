@@ -1,4 +1,5 @@
-"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap).
+"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap, ability,
+schunk_svh).
 
 Each test needs its hand's package (``pip install 'dgn-warp[hands]'``); without it the test is skipped with the
 pip command as the reason (CI installs only '.[test]': there, tests/test_hand_add.py covers the same code on a hand
@@ -53,7 +54,33 @@ def test_spec_is_up_to_date_and_records_its_source(name):
     assert os.path.isfile(dist.locate_file(b.file))
 
 
-@pytest.mark.parametrize("name", HANDS)
+URDF_HANDS = [p for p in HANDS if BUILTIN[p.values[0]].file.endswith(".urdf")]
+MJCF_HANDS = [p for p in HANDS if BUILTIN[p.values[0]].file.endswith(".xml")]
+
+
+@pytest.mark.parametrize("name", MJCF_HANDS)
+def test_fk_matches_mujoco_on_random_poses(name):
+    import mujoco
+
+    hand = load_hand(name, visuals=False)
+    model = mujoco.MjModel.from_xml_path(hand.source)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, hand.link_names[0])
+    for _ in range(3):
+        q = rng.uniform(hand.joint_lower, hand.joint_upper)
+        for name_j, v in zip(hand.joint_names, q):
+            data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name_j)]] = v
+        mujoco.mj_kinematics(model, data)
+        R0, p0 = data.xmat[root].reshape(3, 3), data.xpos[root]
+        R, p = link_transforms(hand, q)
+        for i, link in enumerate(hand.link_names):
+            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, link)
+            np.testing.assert_allclose(R0.T @ data.xmat[b].reshape(3, 3), R[i], atol=1e-6, err_msg=link)
+            np.testing.assert_allclose(R0.T @ (data.xpos[b] - p0), p[i], atol=1e-6, err_msg=link)
+
+
+@pytest.mark.parametrize("name", URDF_HANDS)
 def test_fk_matches_yourdfpy_on_random_poses(name):
     yourdfpy = pytest.importorskip("yourdfpy")
     hand = load_hand(name, visuals=False)
