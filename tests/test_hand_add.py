@@ -71,7 +71,7 @@ BOX_HAND = """<?xml version="1.0"?>
     <mimic joint="f2_j1" multiplier="1.0" offset="0"/>
   </joint>
   <joint name="th_j1" type="revolute">
-    <parent link="palm"/><child link="th_prox"/><origin xyz="0 -0.01 -0.03" rpy="1.5708 0 0"/>
+    <parent link="palm"/><child link="th_prox"/><origin xyz="0 -0.01 -0.045" rpy="1.5708 0 0"/>
     <axis xyz="-1 0 0"/><limit lower="-0.2" upper="1.2" effort="1" velocity="1"/>
   </joint>
   <joint name="th_j2" type="revolute">
