@@ -6,10 +6,10 @@ needs from the file alone:
 - **Fixed joints collapsed.** Links attached by fixed joints (URDF ``fixed``; MJCF bodies without a hinge) are
   merged into their parent: their collision primitives and visual meshes move into the parent's frame
   (:func:`collapse_fixed`; the spec's ``collapse_fixed`` flag makes the loader do the same).
-- **Collision primitives fitted from meshes** for every link that has none in the file: one box or one capsule
-  per link around all of its meshes' vertices (collision meshes when the file has them, else visual meshes), in
-  the vertices' principal frame; ``fit_shape = "auto"`` takes whichever of the two has the smaller volume. They
-  are stored in the spec's ``fitted_collision`` list, one entry per link, naming the meshes they were fitted to.
+- **Collision primitives fitted from meshes**: one box or capsule around each collision mesh of the file, and
+  one around all the visual meshes of each link that has no collision geometry at all, in the vertices'
+  principal frame; ``fit_shape = "auto"`` takes whichever of the two has the smaller volume. They are stored in
+  the spec's ``fitted_collision`` list, each naming the meshes it was fitted to.
 - **Palm frame and normal.** The palm is the root link. Each joint's *closing* side is the side of 0 with the
   larger range (a joint whose range is symmetric about 0 within ``symmetric_tolerance`` is an abduction joint and
   has none). The palm normal is the mean motion of the finger geometry when every closing joint moves
@@ -211,26 +211,27 @@ def _mesh_points(refs) -> tuple[np.ndarray, list[str]]:
 
 
 def fit_missing_collision(kin: dict, shape: FitShape) -> list[dict]:
-    """``fitted_collision`` entries: one primitive for each link that has no collision primitive but has meshes
-    (its collision meshes if the file gives any, else its visual meshes)."""
+    """``fitted_collision`` entries: one primitive for each collision mesh of the file, and one for each link that
+    has no collision geometry at all but has visual meshes (fitted to all of them)."""
     has = set(int(i) for i in kin["geom_link"])
     out = []
     for li, name in enumerate(kin["link_names"]):
-        if li in has:
-            continue
-        for source in ("mesh_collision_refs", "visual_refs"):
-            refs = [v for v in kin.get(source, []) if int(v["link"]) == li]
-            if refs:
-                break
-        if not refs:
-            continue
-        pts, files = _mesh_points(refs)
-        if len(pts) < 4:
-            continue
-        t, pos, quat, size = fit_primitive(pts, shape)
-        out.append(dict(link=name, type=GeomType(t).name.lower(), pos=_rnd(pos), quat=_rnd(quat), size=_rnd(size),
-                        fitted_to=("collision meshes " if source == "mesh_collision_refs" else "visual meshes ")
-                        + ", ".join(sorted(set(files)))))
+        coll = [v for v in kin.get("mesh_collision_refs", []) if int(v["link"]) == li]
+        if coll:
+            groups = [([v], f"{name}_fitted{k}" if len(coll) > 1 else f"{name}_fitted", "collision mesh ")
+                      for k, v in enumerate(coll)]
+        elif li not in has:
+            vis = [v for v in kin.get("visual_refs", []) if int(v["link"]) == li]
+            groups = [(vis, f"{name}_fitted", "visual meshes ")] if vis else []
+        else:
+            groups = []
+        for refs, gname, what in groups:
+            pts, files = _mesh_points(refs)
+            if len(pts) < 4:
+                continue
+            t, pos, quat, size = fit_primitive(pts, shape)
+            out.append(dict(link=name, name=gname, type=GeomType(t).name.lower(), pos=_rnd(pos), quat=_rnd(quat),
+                            size=_rnd(size), fitted_to=what + ", ".join(sorted(set(files)))))
     return out
 
 
@@ -251,7 +252,7 @@ def add_fitted_collision(kin: dict, entries: list, where: str) -> dict:
             raise InputError(where, f"fitted_collision entry {k} is malformed ({err})") from None
         if pos.shape != (3,) or quat.shape != (4,) or size.shape != (3,) or not np.all(np.isfinite(size)):
             raise InputError(where, f"fitted_collision entry {k} needs pos (3), quat (4, xyzw) and size (3)")
-        g_names.append(f"{e['link']}_fitted")
+        g_names.append(str(e.get("name", f"{e['link']}_fitted")))
         g_link.append(li)
         g_type.append(int(t))
         g_pos.append(pos)
@@ -433,8 +434,16 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
 
     names = kin["link_names"]
     with_geom = sorted(set(int(i) for i in kin["geom_link"]))
-    # knuckles (links whose own joint is an abduction joint) carry no candidates: they sit behind the fingers
-    knuckle = {i for i in with_geom if kin["link_joint"][i] >= 0 and sign[kin["link_joint"][i]] == 0}
+    # knuckles carry no candidates: links turned by an abduction joint with a closing joint further out (they sit
+    # behind the finger); an abduction link at a chain's end (e.g. a thumb tip) keeps its candidates
+    parent = kin["link_parent"]
+
+    def closes_beyond(i):
+        kids = [c for c in range(len(names)) if parent[c] == i]
+        return any((kin["link_joint"][c] >= 0 and sign[kin["link_joint"][c]] != 0) or closes_beyond(c) for c in kids)
+
+    knuckle = {i for i in with_geom if kin["link_joint"][i] >= 0 and sign[kin["link_joint"][i]] == 0
+               and closes_beyond(i)}
     contact_links = [names[i] for i in with_geom if (i != 0 or config.palm_contacts) and i not in knuckle]
     spec["fitted_collision"] = fitted
     spec["canonical_pose"] = {j: round(float(v), 6) for j, v in zip(kin["joint_names"], canon)}
@@ -454,8 +463,8 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
         "config": cfg,
         "derived": {
             "collapse_fixed": f"{n_links_file} links in the file, {len(names)} after merging fixed joints",
-            "fitted_collision": f"{len(fitted)} links had no collision primitive: one {cfg['fit_shape']} "
-                                "primitive fitted to each one's meshes",
+            "fitted_collision": f"{len(fitted)} {cfg['fit_shape']} primitives fitted: one to each collision "
+                                "mesh, and one to the visual meshes of each link without collision geometry",
             "closing_side": {j: ("abduction" if s == 0 else ("upper" if s > 0 else "lower"))
                              for j, s in zip(kin["joint_names"], sign)},
             "canonical_pose": "abduction joints mid-range; others open_fraction of the closing range from 0"
@@ -465,7 +474,8 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
             "couplings": [f"{kin['joint_names'][f]} = {r:g} * {kin['joint_names'][l]} (+-{t:g} rad)"
                           for f, l, r, t in kin["couplings"]],
             "contact_links": "every link with collision geometry except knuckles (links turned by an abduction "
-                             "joint)" + ("" if config.palm_contacts else " and the palm"),
+                             "joint with a closing joint further out)" + ("" if config.palm_contacts else
+                                                                          " and the palm"),
         },
     }
     spec["generated"] = generate(kin, spec)

@@ -138,7 +138,7 @@ def test_primitives_are_fitted_to_meshes_where_the_file_has_none(added):
     urdf, _, spec, hand = added
     fitted = {e["link"]: e for e in spec["fitted_collision"]}
     assert set(fitted) == {"f2_dist", "th_dist"}
-    assert "collision meshes" in fitted["f2_dist"]["fitted_to"] and "visual meshes" in fitted["th_dist"]["fitted_to"]
+    assert "collision mesh" in fitted["f2_dist"]["fitted_to"] and "visual meshes" in fitted["th_dist"]["fitted_to"]
     # f2_dist: a box mesh gets a box of the same half extents around the same centre
     g = hand.geom_names.index("f2_dist_fitted")
     assert hand.geom_type[g] == GeomType.BOX
