@@ -14,8 +14,8 @@ needs from the file alone:
   larger range (a joint whose range is symmetric about 0 within ``symmetric_tolerance`` is an abduction joint and
   has none). The palm normal is the mean motion of the finger geometry when every closing joint moves
   ``normal_probe`` rad toward its closing side from the open pose, snapped to the nearest face normal of the
-  palm's box (when the palm has one, and the two are within 30 degrees). The palm centre is the centre of that
-  face.
+  palm's primitive (of the root's primitives, the one nearest the finger bases) when that is a box and the two
+  are within 30 degrees. The palm centre is the centre of that face.
 - **Canonical open pose.** Abduction joints at the middle of their range; every other joint at
   ``open_fraction`` of its closing range from the open end (0 clipped into the range).
 - **Contact candidates** on the side of every finger link and the palm that faces the grasp centre, and
@@ -323,7 +323,12 @@ def palm_frame(kin: dict, q_open: np.ndarray, sign: np.ndarray, probe: float):
         s, t = kin["geom_size"][g], kin["geom_type"][g]
         return 8 * np.prod(s) if t == GeomType.BOX else 4 / 3 * math.pi * s[0] ** 3 + math.pi * s[0] ** 2 * 2 * s[1]
 
-    g = max(palm, key=volume)
+    # the palm's own primitive: of the root's, the one nearest the finger bases (a wrist flange or mount merged
+    # into the root sits farther away), ties to the larger
+    bases = [kin["link_offset_pos"][i] for i in range(len(kin["link_names"]))
+             if kin["link_parent"][i] == 0 and kin["link_joint"][i] >= 0]
+    base_c = np.mean(bases, axis=0) if bases else np.zeros(3)
+    g = min(palm, key=lambda k: (round(float(np.linalg.norm(kin["geom_pos"][k] - base_c)), 4), -volume(k)))
     Rg = quat_to_matrix(kin["geom_quat"][g])
     c, s = kin["geom_pos"][g], kin["geom_size"][g]
     if kin["geom_type"][g] == GeomType.BOX:
