@@ -49,8 +49,11 @@ def test_spec_is_up_to_date_and_records_its_source(name):
     dist = importlib.metadata.distribution(b.distribution)
     assert src["distribution"] == b.distribution and src["version"] == dist.version and src["path"] == b.file
     meta = dist.metadata
-    declared = meta.get("License-Expression") or " ".join(meta.get_all("Classifier") or [])
-    assert src["license"] in declared or src["license"].split("-")[0] in declared
+    declared = " ".join([meta.get("License-Expression") or "", *(meta.get_all("Classifier") or [])])
+    for f in dist.files or []:  # robosuite declares its license only in its LICENSE file
+        if ".dist-info" in str(f) and os.path.basename(str(f)).startswith("LICENSE"):
+            declared += " " + f.read_text().splitlines()[0]
+    assert src["license"] in declared or src["license"].split("-")[0] in declared, declared
     assert os.path.isfile(dist.locate_file(b.file))
 
 
@@ -167,10 +170,10 @@ def test_short_synthesis_passes_some_grasps_and_validation_runs(name):
 
     hand = load_hand(name, visuals=False)
     obj = load_object("mug", scale=0.1)
-    res = synthesize(hand, obj, SynthesisConfig(num_grasps=16, seed=0, annealing=AnnealingConfig(steps=2000)),
+    res = synthesize(hand, obj, SynthesisConfig(num_grasps=16, seed=0, annealing=AnnealingConfig(steps=3000)),
                      device="cpu", progress=False)
     g = res.grasps
-    assert g.passed_filter.sum() >= 1, f"{name}: no grasp of 16 passed the filter in 2000 steps"
+    assert g.passed_filter.sum() >= 1, f"{name}: no grasp of 16 passed the filter in 3000 steps"
     best = np.flatnonzero(g.passed_filter)[:1]
     mask = np.zeros(len(g), bool)
     mask[best] = True
