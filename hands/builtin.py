@@ -63,16 +63,6 @@ BUILTIN: dict[str, BuiltinHand] = {
         file="robosuite_models/assets/grippers/ability_right_hand.xml",
         description="PSYONIC Ability Hand, right, as robosuite-models ships it (MJCF): 10 hinge joints; its box and "
                     "sphere collision geoms are kept, and links whose collision is a mesh get a fitted primitive."),
-    "schunk_svh": BuiltinHand(
-        distribution="robosuite-models", extra="schunk_svh", license="MIT",
-        file="robosuite_models/assets/grippers/schunk_svh_right_hand.xml",
-        description="Schunk SVH five-finger hand, right, as robosuite-models ships it (MJCF): 20 hinge joints, none "
-                    "coupled in the file; links whose collision is a mesh get a fitted primitive."),
-    "inspire": BuiltinHand(
-        distribution="robosuite", extra="inspire", license="MIT",
-        file="robosuite/models/assets/grippers/inspire_right_hand.xml",
-        description="Inspire RH56 dexterous hand, right, as robosuite ships it (MJCF): 12 hinge joints, none "
-                    "coupled in the file; one primitive fitted to each collision mesh."),
 }
 
 

@@ -1,5 +1,4 @@
-"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap, ability,
-schunk_svh).
+"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap, ability).
 
 Each test needs its hand's package (``pip install 'dgn-warp[hands]'``); without it the test is skipped with the
 pip command as the reason (CI installs only '.[test]': there, tests/test_hand_add.py covers the same code on a hand
