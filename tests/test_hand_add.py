@@ -324,3 +324,75 @@ def test_info_lists_every_builtin_hand_with_its_extra(capsys):
         _, ok = extra_status(name)
         assert f"{name} ({'installed' if ok else f'needs dgn-warp[{b.extra}]'})" in line
     assert "shadow" in line
+
+
+# An MJCF hand: no <compiler>, so angles are degrees (MJCF's default); a mount body without joints above the palm;
+# a fixed tendon couples f1's two joints; the thumb's base joint is symmetric (an abduction joint); th_dist's
+# collision is a mesh (a primitive is fitted) and the palm carries a visual-only mesh geom (contype = conaffinity
+# = 0).
+MJCF_HAND = """<mujoco model="mjhand">
+  <asset><mesh name="dist" file="dist.stl"/></asset>
+  <worldbody>
+    <body name="mount">
+      <body name="palm" pos="0 0 0.02" euler="0 0 90">
+        <geom name="palm_box" type="box" size="0.04 0.01 0.045"/>
+        <geom name="palm_vis" type="mesh" mesh="dist" contype="0" conaffinity="0"/>
+        <body name="f1_prox" pos="0 0 0.045">
+          <joint name="f1_j1" axis="1 0 0" range="-5 90"/>
+          <geom type="capsule" size="0.009 0.012" pos="0 0 0.021"/>
+          <body name="f1_dist" pos="0 0 0.042">
+            <joint name="f1_j2" axis="1 0 0" range="0 90"/>
+            <geom type="capsule" size="0.008 0.008" pos="0 0 0.016"/>
+          </body>
+        </body>
+        <body name="th_prox" pos="0 -0.01 -0.04" euler="90 0 0">
+          <joint name="th_j1" axis="-1 0 0" pos="0 0 0" range="-40 40"/>
+          <geom type="box" size="0.009 0.009 0.02" pos="0 0 0.02"/>
+          <body name="th_dist" pos="0 0 0.04">
+            <joint name="th_j2" axis="-1 0 0" range="0 80"/>
+            <geom type="mesh" mesh="dist"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <tendon><fixed name="couple" range="-0.001 0.001"><joint joint="f1_j2" coef="1"/><joint joint="f1_j1" coef="-1"/></fixed></tendon>
+</mujoco>
+"""
+
+
+def test_hand_add_on_an_mjcf_matches_mujoco(tmp_path):
+    import mujoco
+    import trimesh
+
+    box = trimesh.creation.box(extents=(0.014, 0.016, 0.03))
+    box.apply_translation([0, 0, 0.015])
+    box.export(tmp_path / "dist.stl")
+    xml = tmp_path / "mjhand.xml"
+    xml.write_text(MJCF_HAND)
+    spec = tmp_path / "mjhand.json"
+    assert main(["hand", "add", str(xml), "--name", "mjhand", "--out", str(spec)]) == 0
+    data = json.loads(spec.read_text())
+    assert data["mjcf"]["angle"] == "degree" and data["mjcf"]["root_body"] == "mount"
+    hand = load_hand(str(spec))
+    assert hand.link_names == ("mount", "f1_prox", "f1_dist", "th_prox", "th_dist")  # palm merged into the root
+    np.testing.assert_allclose(hand.joint_upper, np.radians([90, 90, 40, 80]))
+    (f, l, ratio, tol), = hand.couplings
+    assert (hand.joint_names[f], hand.joint_names[l], ratio) == ("f1_j2", "f1_j1", 1.0) and tol == pytest.approx(0.001)
+    assert [e["link"] for e in data["fitted_collision"]] == ["th_dist"] and len(hand.visuals) == 1
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    d = mujoco.MjData(model)
+    q = np.radians([40.0, 40.0, 30.0, 50.0])
+    for n, v in zip(hand.joint_names, q):
+        d.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]] = v
+    mujoco.mj_kinematics(model, d)
+    R, p = link_transforms(hand, q)
+    for i, name in enumerate(hand.link_names):
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        np.testing.assert_allclose(d.xmat[b].reshape(3, 3), R[i], atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(d.xpos[b], p[i], atol=1e-9, err_msg=name)
+    # the palm (the merged palm body's box, rotated 90 degrees about z) faces where the fingers curl
+    Rz = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    np.testing.assert_allclose(hand.palm_normal, Rz @ [0, -1, 0], atol=1e-9)
+    for k in range(len(hand.contact_link)):
+        assert _distance_to_link_surface(hand, hand.contact_link[k], hand.contact_point[k]) < 1e-5
