@@ -115,7 +115,8 @@ def _add_hand_parser(sub) -> None:
     a.add_argument("--name", required=True, help="the hand's name (stored in the spec and in grasp stages)")
     a.add_argument("--out", default=None, help="the spec to write (default: NAME.json)")
     a.add_argument("--fit-shape", choices=[f.value for f in FitShape], default=d.fit_shape.value,
-                   help="primitive fitted to each link that has meshes but no collision primitive")
+                   help="primitive fitted to each collision mesh (and to the visual meshes of a link without "
+                        "collision geometry)")
     a.add_argument("--open-fraction", type=float, default=d.open_fraction,
                    help="canonical flexion of the closing joints, as a fraction of their closing range")
     a.add_argument("--num-contacts", type=_positive_int, default=d.num_contacts, help="contact candidates")
@@ -362,9 +363,8 @@ def cmd_info(a) -> int:
     import warp as wp
 
     from dgn_warp.hands import builtin_hands
-    from dgn_warp.objects import builtin_objects
-
     from dgn_warp.hands.builtin import extra_status
+    from dgn_warp.objects import builtin_objects
 
     wp.init()
     hands = []
