@@ -108,7 +108,7 @@ def added(tmp_path_factory):
 
 
 def test_fixed_links_are_merged_and_fk_matches_yourdfpy(added):
-    yourdfpy = pytest.importorskip("yourdfpy")
+    import yourdfpy
     urdf, _, _, hand = added
     assert "f1_tip" not in hand.link_names and hand.link_names[0] == "palm"
     assert len(hand.link_names) == 8 and np.all(hand.link_joint[1:] >= 0)

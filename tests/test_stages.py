@@ -12,7 +12,7 @@ from dgn_warp.errors import InputError
 from dgn_warp.grasps import ENERGY_TERMS, GraspSet
 from dgn_warp.stages import check_grasp_stage, read_grasp_stage, write_grasp_stage, write_validation
 
-pytest.importorskip("pxr")
+
 
 N = 7
 

@@ -161,7 +161,7 @@ def test_fk_puts_the_fingertip_where_the_joint_origins_say(toy):
 
 
 def test_fk_matches_yourdfpy(toy):
-    yourdfpy = pytest.importorskip("yourdfpy")
+    import yourdfpy
     spec, hand = toy
     robot = yourdfpy.URDF.load(str(spec.parent / "toy.urdf"), load_meshes=False, build_collision_scene_graph=False,
                                load_collision_meshes=False)
