@@ -6,8 +6,10 @@
     dgn-warp convert IN OUT        (stage <-> DexGraspNet .npy)
     dgn-warp info
 
-User mistakes (missing or broken files, unknown hands or devices, bad numbers) print one line naming the thing at
-fault and exit with code 2, leaving no output file behind.
+User mistakes (missing or broken files, unknown hands or devices, bad numbers, an output that cannot be written)
+print one line naming the thing at fault and exit with code 2, before any compute and leaving no output file
+behind. Every command that writes creates missing parent folders of its output (when it writes, so a failed run
+leaves none), and refuses, before any work, an output that is a directory or lies in a folder it cannot write.
 """
 
 from __future__ import annotations
@@ -24,6 +26,14 @@ DEFAULT_NUM = 64
 DEFAULT_STEPS = 6000
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's error contract: one line naming the argument at fault, exit code 2 (argparse itself
+    prints the whole usage block first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _positive_int(text: str) -> int:
     try:
         v = int(text)
@@ -31,6 +41,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
     if v <= 0:
         raise argparse.ArgumentTypeError(f"'{text}' must be positive")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be a non-negative integer")
     return v
 
 
@@ -45,54 +65,59 @@ def _positive_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="dgn-warp", description="Dexterous grasp synthesis with NVIDIA Warp.")
+    # Defaults are written into the help text by hand: ArgumentDefaultsHelpFormatter appends "(default: None)"
+    # even where the text already says what None means.
+    ap = _Parser(prog="dgn-warp", description="Dexterous grasp synthesis with NVIDIA Warp.")
     sub = ap.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("synth", help="synthesize grasps of a hand on an object and write a USD stage",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    s = sub.add_parser("synth", help="synthesize grasps of a hand on an object and write a USD stage")
     s.add_argument("--object", default=DEFAULT_OBJECT,
-                   help="a built-in object name (see `dgn-warp info`) or a mesh file (OBJ, STL, PLY, OFF, GLB)")
+                   help="a built-in object name (see `dgn-warp info`) or a mesh file (OBJ, STL, PLY, OFF, GLB) "
+                        "(default: %(default)s)")
     s.add_argument("--scale", type=_positive_float, default=0.1,
-                   help="object radius [m] after normalizing to the unit sphere")
-    s.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json")
-    s.add_argument("--num", type=_positive_int, default=DEFAULT_NUM, help="grasps to synthesize")
-    s.add_argument("--steps", type=_positive_int, default=DEFAULT_STEPS, help="optimizer steps (the paper: 6000)")
+                   help="object radius [m] after normalizing to the unit sphere (default: %(default)s)")
+    s.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json (default: %(default)s)")
+    s.add_argument("--num", type=_positive_int, default=DEFAULT_NUM, help="grasps to synthesize (default: %(default)s)")
+    s.add_argument("--steps", type=_positive_int, default=DEFAULT_STEPS,
+                   help="optimizer steps (default: %(default)s, the paper's)")
     s.add_argument("--batch-size", type=_positive_int, default=None,
                    help="grasps optimized together (default: all of them)")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
-    s.add_argument("--out", default=None, help="output stage (.usda, .usdc or .usd); default grasps_<object>.usda")
+    s.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative integer (default: %(default)s)")
+    s.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default: %(default)s)")
+    s.add_argument("--out", default=None,
+                   help="output stage (.usda, .usdc or .usd; missing folders are created) "
+                        "(default: grasps_<object>.usda)")
     s.add_argument("--keep", choices=("all", "passed"), default="all",
-                   help="write all grasps (flagged) or only those that pass the filter")
+                   help="write all grasps (flagged) or only those that pass the filter (default: %(default)s)")
     s.add_argument("--validate", action="store_true",
                    help="also validate the filter-passing grasps in Newton and store the results in the stage")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    v = sub.add_parser("validate", help="simulate a stage's grasps in Newton and write the results into it",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    v = sub.add_parser("validate", help="simulate a stage's grasps in Newton and write the results into it")
     v.add_argument("stage", help="a grasp stage written by dgn-warp synth")
-    v.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    v.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default: %(default)s)")
     v.add_argument("--hand", default=None, help="hand spec, when the stage's hand is not a built-in one")
-    v.add_argument("--all", action="store_true", help="validate every grasp, not only the filter-passing ones")
-    v.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1")
+    v.add_argument("--all", action="store_true",
+                   help="validate every grasp (default: those that passed the filter, and those whose filter was "
+                        "never evaluated, e.g. imported from a .npy)")
+    v.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1 (default: %(default)s)")
     v.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    e = sub.add_parser("eval", help="print a stage's quality table and write a contact sheet of its best grasps",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    e = sub.add_parser("eval", help="print a stage's quality table and write a contact sheet of its best grasps")
     e.add_argument("stage", help="a grasp stage written by dgn-warp synth")
-    e.add_argument("--sheet", default=None, help="contact-sheet PNG (default: next to the stage, _sheet.png)")
-    e.add_argument("--count", type=_positive_int, default=12, help="grasps on the contact sheet")
+    e.add_argument("--sheet", default=None,
+                   help="contact-sheet PNG; missing folders are created (default: next to the stage, _sheet.png)")
+    e.add_argument("--count", type=_positive_int, default=12, help="grasps on the contact sheet (default: %(default)s)")
     e.add_argument("--hand", default=None, help="hand spec, when the stage's hand is not a built-in one")
-    e.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1")
+    e.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1 (default: %(default)s)")
 
-    c = sub.add_parser("convert", help="convert between a grasp stage and DexGraspNet's .npy grasp files",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    c = sub.add_parser("convert", help="convert between a grasp stage and DexGraspNet's .npy grasp files")
     c.add_argument("input", help="a stage (.usda/.usdc/.usd) or a DexGraspNet .npy")
-    c.add_argument("output", help="a DexGraspNet .npy or a stage")
+    c.add_argument("output", help="a DexGraspNet .npy or a stage; missing folders are created")
     c.add_argument("--object", default=None, help="for .npy -> stage: the object (built-in name or mesh file)")
     c.add_argument("--scale", type=_positive_float, default=None,
                    help="for .npy -> stage: object scale [m] (default: the file's own, if all grasps share it)")
-    c.add_argument("--hand", default="shadow", help="the hand the grasps are for")
+    c.add_argument("--hand", default="shadow", help="the hand the grasps are for (default: %(default)s)")
 
     sub.add_parser("info", help="list built-in hands, objects and devices")
     return ap
@@ -104,14 +129,26 @@ def _default_out(object_arg: str) -> str:
 
 
 def _check_out(path: str) -> str:
-    """Refuse a bad output path before any work is done (the writer would refuse it only at the end)."""
+    """Refuse a bad output stage path before any work is done (the writer would refuse it only at the end)."""
+    from dgn_warp.io_utils import check_writable
     from dgn_warp.stages.writer import stage_format
 
     stage_format(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(path, f"output folder {folder} does not exist")
+    check_writable(path)
     return path
+
+
+def _warn(message: str) -> None:
+    print(f"dgn-warp: warning: {message}", file=sys.stderr)
+
+
+def _notice(message: str) -> None:
+    """A line before a long silence (a cold compile); on stderr, so stdout stays the summary."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def _seconds_per_grasp(seconds: float, n: int, what: str = "grasp") -> str:
+    return f"{seconds:.1f} s" + (f" ({seconds / n:.2f} s per {what})" if n else "")
 
 
 def _fmt_table(rows: list[tuple[str, str]]) -> str:
@@ -129,9 +166,10 @@ def cmd_synth(a) -> int:
     from dgn_warp.objects import load_object
     from dgn_warp.stages import write_grasp_stage
     from dgn_warp.synthesis import synthesize
+    from dgn_warp.warmup import compile_kernels, kernels_cached
 
-    out = _check_out(a.out or _default_out(a.object))
     t_start = time.perf_counter()
+    out = _check_out(a.out or _default_out(a.object))
     device = resolve_device(a.device)
     hand = load_hand(a.hand)
     obj = load_object(a.object, scale=a.scale)
@@ -139,25 +177,32 @@ def cmd_synth(a) -> int:
     cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
                           annealing=AnnealingConfig(steps=a.steps))
     t = time.perf_counter()
-    from dgn_warp.warmup import compile_kernels
-
+    if not kernels_cached(device):
+        _notice(f"compiling kernels, first run only (about a minute on {device})")
     compile_kernels(device)
     t_compile = time.perf_counter() - t
     result = synthesize(hand, obj, cfg, device=device, progress=not a.quiet)
     g = result.grasps
-    t_validate = None
+    passed = g.passed_filter
+    n_pass = int(passed.sum())
+    validation_rows = []
+    t_validate = 0.0
     if a.validate:
         t = time.perf_counter()
-        g = _validate_and_score(hand, obj, g, g.passed_filter, device, progress=not a.quiet)
+        if n_pass:
+            g = _validate_and_score(hand, obj, g, passed, device, progress=not a.quiet)
         t_validate = time.perf_counter() - t
+        validation_rows = _validation_rows(g, passed, "passed the filter", t_validate)
+    if a.keep == "passed" and n_pass == 0:
+        _warn(f"no grasp passed the filter, so {out} holds no grasps (--keep all writes them all, flagged)")
     t = time.perf_counter()
     path = write_grasp_stage(out, g, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
                              object_scale=obj.scale, object_source=obj.source, keep=a.keep)
     t_write = time.perf_counter() - t
-    passed = g.passed_filter
-    n_pass = int(passed.sum())
+    t_total = time.perf_counter() - t_start
     sel = passed if n_pass else np.ones(len(g), bool)
     which = "passed" if n_pass else "all"
+    tm = result.timings
     rows = [
         ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
         ("device", str(result.device)),
@@ -166,17 +211,50 @@ def cmd_synth(a) -> int:
         (f"mean E_fc ({which})", f"{float(np.mean(g.terms['E_fc'][sel])):.4f}"),
         (f"mean contact distance ({which})", f"{1000 * float(np.mean(g.contact_distance_max[sel])):.2f} mm (max over contacts)"),
         (f"max penetration ({which})", f"{1000 * float(np.max(g.max_penetration[sel])):.2f} mm"),
-        *([] if t_validate is None else [
-            ("validated (strict / paper)", f"{int(g.sim_success_strict[passed].sum())} / "
-                                           f"{int(g.sim_success[passed].sum())} of {n_pass} kept"),
-            ("time: validate", f"{t_validate:.1f} s ({t_validate / max(n_pass, 1):.2f} s per grasp)"),
-        ]),
-        ("time: load / compile", f"{t_load:.1f} s / {t_compile:.1f} s"),
-        ("time: optimize / evaluate / write", f"{result.timings['optimize']:.1f} s / {result.timings['evaluate']:.1f} s / {t_write:.1f} s"),
+        *validation_rows,
+        ("time: load / compile / set-up / init", f"{t_load:.1f} s / {t_compile:.1f} s / {tm['setup']:.1f} s / {tm['init']:.1f} s"),
+        ("time: optimize / evaluate" + (" / validate" if a.validate else "") + " / write",
+         f"{tm['optimize']:.1f} s / {tm['evaluate']:.1f} s / " + (f"{t_validate:.1f} s / " if a.validate else "")
+         + f"{t_write:.1f} s"),
+        ("time: total", f"{t_total:.1f} s"),
         ("stage", f"{path}" + (" (passed grasps only)" if a.keep == "passed" else "")),
     ]
     print(_fmt_table(rows))
     return 0
+
+
+def _validation_rows(g, mask, selected_as: str, seconds: float) -> list[tuple[str, str]]:
+    """Summary rows of a validation of the grasps in ``mask``: how many were simulated, how many skipped and why,
+    and the success counts over the simulated ones (eval's "validated" row counts the same grasps)."""
+    import numpy as np
+
+    from dgn_warp.validation import ValidationConfig
+
+    limit_mm = 1000 * ValidationConfig().max_penetration
+    n = int(mask.sum())
+    simulated = mask & np.isfinite(g.object_displacement)
+    n_sim = int(simulated.sum())
+    penetrating = mask & ~simulated & (g.max_penetration > ValidationConfig().max_penetration)
+    unusable = mask & ~simulated & ~penetrating
+    skipped = []
+    if penetrating.any():
+        skipped.append(f"{int(penetrating.sum())} for penetration over {limit_mm:g} mm")
+    if unusable.any():
+        skipped.append(f"{int(unusable.sum())} for a non-finite pose")
+    skip_text = f"; skipped {', '.join(skipped)}, counted as failures" if skipped else ""
+    if n == 0:
+        return [("validated", f"none (no grasp {selected_as})")]
+
+    def rate(flags):
+        k = int((flags & simulated).sum())
+        return f"{k} of {n_sim} simulated ({100.0 * k / n_sim:.1f}%)" if n_sim else "-"
+
+    return [
+        ("validated", f"{n_sim} of {n} simulated ({selected_as}){skip_text}"),
+        ("paper criterion", rate(g.sim_success)),
+        ("strict criterion", rate(g.sim_success_strict)),
+        ("time: validate", _seconds_per_grasp(seconds, n_sim, "simulated grasp")),
+    ]
 
 
 def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
@@ -184,8 +262,13 @@ def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
     import numpy as np
 
     from dgn_warp.contacts import grasp_q1
-    from dgn_warp.validation import validate_grasps
+    from dgn_warp.validation import ValidationConfig, ValidationSolver, resolve_solver, validate_grasps
+    from dgn_warp.warmup import packages_cached
 
+    kind, _ = resolve_solver(ValidationConfig(), device, int(np.sum(mask)))
+    packages = ("newton", "mujoco_warp") if kind is ValidationSolver.MUJOCO_WARP else ("newton",)
+    if not packages_cached(packages):
+        _notice("compiling Newton's kernels, first run only (up to a minute)")
     out = validate_grasps(hand, obj, grasps, device=device, progress=progress, mask=mask)
     idx = np.flatnonzero(mask)
     if len(idx):
@@ -193,11 +276,22 @@ def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
     return out
 
 
+def _check_stage_input(stage: str) -> None:
+    from dgn_warp.stages.writer import stage_format
+
+    if not os.path.exists(stage):
+        raise InputError(stage, "no such file")
+    if os.path.isdir(stage):
+        raise InputError(stage, "is a directory, not a grasp stage")
+    stage_format(stage)
+
+
 def _stage_inputs(stage: str, hand_arg: str | None):
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import object_from_arrays
     from dgn_warp.stages import read_grasp_stage
 
+    _check_stage_input(stage)
     grasps, info = read_grasp_stage(stage)
     hand = load_hand(hand_arg or grasps.hand)
     if tuple(hand.joint_names) != tuple(grasps.joint_names):
@@ -207,28 +301,47 @@ def _stage_inputs(stage: str, hand_arg: str | None):
     return grasps, hand, obj
 
 
+def _filter_unevaluated(grasps):
+    """(N,) bool: grasps whose energy terms and filter were never computed (NaN), e.g. imported from a .npy."""
+    import numpy as np
+
+    from dgn_warp.grasps import ENERGY_TERMS
+
+    return np.isnan(grasps.energy) & np.all([np.isnan(grasps.terms[t]) for t in ENERGY_TERMS], axis=0)
+
+
 def cmd_validate(a) -> int:
     import numpy as np
 
     from dgn_warp.devices import resolve_device
+    from dgn_warp.io_utils import check_writable
     from dgn_warp.stages import write_validation
 
+    _check_stage_input(a.stage)
+    check_writable(a.stage)  # the results go into the stage: refuse a read-only one before simulating
     device = resolve_device(a.device)
     grasps, hand, obj = _stage_inputs(a.stage, a.hand)
-    mask = np.ones(len(grasps), bool) if a.all else grasps.passed_filter.copy()
+    if len(grasps) == 0:
+        _warn(f"{a.stage} holds no grasps; nothing to validate")
+        return 0
+    if a.all:
+        mask, selected_as = np.ones(len(grasps), bool), "every grasp"
+    else:
+        unevaluated = _filter_unevaluated(grasps)
+        mask = grasps.passed_filter | unevaluated
+        selected_as = "those that passed the filter"
+        if unevaluated.any():
+            selected_as = (f"{int(grasps.passed_filter.sum())} that passed the filter, {int(unevaluated.sum())} "
+                           "never filtered")
+        if not mask.any():
+            _warn(f"none of the {len(grasps)} grasps in {a.stage} passed the filter, so none was validated "
+                  "(--all validates every grasp)")
+            return 0
     t = time.perf_counter()
     out = _validate_and_score(hand, obj, grasps, mask, device, progress=not a.quiet, mu=a.mu)
     dt = time.perf_counter() - t
     write_validation(a.stage, out)
-    n = int(mask.sum())
-    rows = [
-        ("validated", f"{n} of {len(grasps)} grasps" + ("" if a.all else " (those that passed the filter)")),
-        ("paper criterion", f"{int(out.sim_success[mask].sum())} ({100.0 * out.sim_success[mask].mean() if n else 0:.1f}%)"),
-        ("strict criterion", f"{int(out.sim_success_strict[mask].sum())} ({100.0 * out.sim_success_strict[mask].mean() if n else 0:.1f}%)"),
-        ("time", f"{dt:.1f} s ({dt / max(n, 1):.2f} s per grasp)"),
-        ("stage", a.stage),
-    ]
-    print(_fmt_table(rows))
+    print(_fmt_table([*_validation_rows(out, mask, selected_as, dt), ("stage", a.stage)]))
     return 0
 
 
@@ -236,21 +349,27 @@ def cmd_eval(a) -> int:
     import numpy as np
 
     from dgn_warp.contacts import grasp_q1
+    from dgn_warp.io_utils import check_writable
     from dgn_warp.metrics import format_table, quality_table
     from dgn_warp.render import render_contact_sheet
 
+    _check_stage_input(a.stage)
+    sheet = a.sheet or os.path.splitext(a.stage)[0] + "_sheet.png"
+    if not sheet.lower().endswith(".png"):
+        raise InputError(sheet, "the contact sheet must be a .png file")
+    check_writable(sheet)
     grasps, hand, obj = _stage_inputs(a.stage, a.hand)
     # Q1 where validation has not stored it, for the grasps the table reports on (passed or validated)
     want = np.flatnonzero((grasps.passed_filter | np.isfinite(grasps.object_displacement)) & ~np.isfinite(grasps.q1))
     if len(want):
         grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=a.mu)
     print(format_table(quality_table(grasps, hand)))
+    if len(grasps) == 0:
+        _warn(f"{a.stage} holds no grasps, so no contact sheet was written")
+        return 0
     # best first: strict success, then paper success, then passing the filter, then Q1, then low energy
     q1 = np.nan_to_num(grasps.q1, nan=-1.0)
     order = np.lexsort((grasps.energy, -q1, ~grasps.passed_filter, ~grasps.sim_success, ~grasps.sim_success_strict))
-    sheet = a.sheet or os.path.splitext(a.stage)[0] + "_sheet.png"
-    if not sheet.lower().endswith(".png"):
-        raise InputError(sheet, "the contact sheet must be a .png file")
     path = render_contact_sheet(sheet, hand, grasps, obj.vertices, obj.faces, indices=order[: a.count],
                                 title=f"{hand.name} / {obj.name}: best {min(a.count, len(grasps))} grasps")
     print(f"contact sheet: {path}")
@@ -261,31 +380,45 @@ def cmd_convert(a) -> int:
     import numpy as np
 
     from dgn_warp.hands import load_hand
-    from dgn_warp.reference_format import load_reference, save_reference
+    from dgn_warp.io_utils import check_writable
+    from dgn_warp.reference_format import absent_fields, from_reference, read_reference_entries, save_reference
     from dgn_warp.stages import write_grasp_stage
 
     stage_ext = (".usda", ".usdc", ".usd")
-    if a.input.lower().endswith(stage_ext) and a.output.endswith(".npy"):
+    src, dst = a.input.lower(), a.output.lower()
+    if src.endswith(stage_ext) and dst.endswith(".npy"):
+        check_writable(a.output)
         grasps, hand, obj = _stage_inputs(a.input, None if a.hand == "shadow" else a.hand)
         save_reference(a.output, grasps, obj.scale)
-        print(f"{len(grasps)} grasps -> {a.output}")
+        print(f"{len(grasps)} grasps -> {a.output} (poses, energies, filter flags and validation results; "
+              f"the object mesh is not stored: converting back needs --object {obj.source})")
         return 0
-    if a.input.endswith(".npy") and a.output.lower().endswith(stage_ext):
+    if src.endswith(".npy") and dst.endswith(stage_ext):
         from dgn_warp.objects import load_object
 
+        _check_out(a.output)
         if a.object is None:
             raise InputError("--object", "converting a .npy to a stage needs the object (a built-in name or a mesh)")
         hand = load_hand(a.hand)
-        grasps, scales = load_reference(a.input, hand)
+        entries = read_reference_entries(a.input)
+        grasps, scales = from_reference(entries, hand, what=a.input)
         scale = a.scale
         if scale is None:
-            if len(scales) == 0 or not np.allclose(scales, scales[0]):
+            bad = np.flatnonzero(~(np.isfinite(scales) & (scales > 0)))
+            if len(bad):
+                raise InputError(a.input, f"grasp {bad[0]} has no valid scale; pass --scale")
+            if not np.allclose(scales, scales[0]):
                 raise InputError(a.input, "its grasps have different scales; pass --scale to pick one")
             scale = float(scales[0])
         obj = load_object(a.object, scale=scale)
-        path = write_grasp_stage(_check_out(a.output), grasps, hand=hand, object_vertices=obj.vertices,
+        path = write_grasp_stage(a.output, grasps, hand=hand, object_vertices=obj.vertices,
                                  object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
         print(f"{len(grasps)} grasps -> {path}")
+        missing = absent_fields(entries)
+        if missing:
+            print(f"note: {a.input} does not carry {', '.join(missing)}; the stage holds NaN / false for them "
+                  "(not computed)" + ("; dgn-warp validate selects grasps never filtered, so it validates them"
+                                       if "passed_filter" in missing else ""))
         return 0
     raise InputError(f"{a.input} -> {a.output}", "convert needs one stage (.usda/.usdc/.usd) and one .npy")
 
@@ -293,10 +426,11 @@ def cmd_convert(a) -> int:
 def cmd_info(a) -> int:
     import warp as wp
 
+    from dgn_warp.devices import init_warp
     from dgn_warp.hands import builtin_hands
     from dgn_warp.objects import builtin_objects
 
-    wp.init()
+    init_warp()
     print("hands:   " + ", ".join(builtin_hands()))
     print("objects: " + ", ".join(builtin_objects()))
     print("devices: " + ", ".join(str(d) for d in wp.get_devices()))
@@ -307,8 +441,11 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     import warp as wp
 
+    from dgn_warp.devices import init_warp
+
     wp.config.log_level = wp.LOG_WARNING  # compile times are reported in our own summary
     try:
+        init_warp()
         commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
                     "info": cmd_info}
         return commands[args.command](args)

@@ -42,3 +42,32 @@ def atomic_write_text(path: str, text: str) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write(text)
+
+
+def check_writable(path: str) -> str:
+    """Refuse an output path that cannot be written, before any work is done; returns the absolute path.
+
+    The rule for every command that writes: missing parent folders are created when the output is written (not
+    here, so a run that fails leaves none behind); the path must not be a directory, and the nearest existing folder
+    above it must accept a new file (tried with a probe file, which also catches read-only file systems and
+    permissions that ``os.access`` misjudges for root).
+    """
+    from dgn_warp.errors import InputError
+
+    path = os.path.abspath(path)
+    if os.path.isdir(path):
+        raise InputError(path, "is a directory; give a file name for the output")
+    if os.path.lexists(path) and not os.path.isfile(path):
+        raise InputError(path, "exists and is not a regular file")
+    folder = os.path.dirname(path)
+    while not os.path.lexists(folder):
+        folder = os.path.dirname(folder)
+    if not os.path.isdir(folder):
+        raise InputError(path, f"cannot create its folder: {folder} is a file")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".tmp-probe-", dir=folder)
+    except OSError as e:
+        raise InputError(path, f"cannot write into folder {folder} ({e.strerror or e})") from None
+    os.close(fd)
+    os.remove(probe)
+    return path

@@ -5,6 +5,13 @@ The reference stores one ``.npy`` per object: an object array of dicts ``{"scale
 rotation as static-axis x-y-z Euler angles, "sxyz": R = Rz(z) Ry(y) Rx(x)) and the 22 joint names
 (``robot0:FFJ3`` ...) in radians. Poses are in the frame of the object mesh normalized and scaled by ``scale``,
 the same frame as a dgn-warp stage.
+
+Beyond ``scale`` and ``qpos`` the reference's synthesis results carry ``energy`` and the unweighted terms ``E_fc``,
+``E_dis``, ``E_pen``, ``E_spen``, ``E_joints`` under those keys; dgn-warp writes them too, plus every other per-grasp
+field of a :class:`~dgn_warp.grasps.GraspSet` under its field name (``passed_filter``, ``sim_success``, ...), so a
+stage -> ``.npy`` -> stage round trip keeps every number. Readers of the reference ignore keys they do not know.
+What the file cannot hold is the object mesh (only its scale): converting back needs ``--object``. A file without
+the extra keys (the reference's own) reads back with those fields NaN / False, i.e. "not computed".
 """
 
 from __future__ import annotations
@@ -43,21 +50,45 @@ def matrix_to_euler_sxyz(R: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], 1)
 
 
+# Per-grasp scalar fields beyond the pose, as (key in the .npy dict, GraspSet field or "terms.<name>", kind):
+# the reference's own keys for its energies, GraspSet field names for the rest.
+EXTRA_FIELDS = (
+    ("energy", "energy", float),
+    *((t, f"terms.{t}", float) for t in ENERGY_TERMS),
+    ("passed_filter", "passed_filter", bool),
+    ("sim_success", "sim_success", bool),
+    ("sim_success_strict", "sim_success_strict", bool),
+    ("object_displacement", "object_displacement", float),
+    ("object_rotation", "object_rotation", float),
+    ("max_penetration", "max_penetration", float),
+    ("q1", "q1", float),
+    ("contact_distance_max", "contact_distance_max", float),
+)
+
+
+def _field(grasps: GraspSet, field: str) -> np.ndarray:
+    return grasps.terms[field[len("terms."):]] if field.startswith("terms.") else getattr(grasps, field)
+
+
 def to_reference(grasps: GraspSet, scale: float) -> list[dict]:
-    """The reference's list of ``{"scale", "qpos"}`` dicts for every grasp."""
+    """The reference's list of ``{"scale", "qpos", "energy", "E_fc", ...}`` dicts for every grasp."""
     R = wxyz_to_matrix(grasps.root_orientation).reshape(-1, 3, 3)
     eul = matrix_to_euler_sxyz(R)
+    columns = [(key, np.asarray(_field(grasps, field)), kind) for key, field, kind in EXTRA_FIELDS]
     out = []
     for i in range(len(grasps)):
         qpos = {k: float(v) for k, v in zip(_T, grasps.root_position[i])}
         qpos.update({k: float(v) for k, v in zip(_R, eul[i])})
         qpos.update({n: float(v) for n, v in zip(grasps.joint_names, grasps.joint_positions[i])})
-        out.append({"scale": float(scale), "qpos": qpos})
+        entry = {"scale": float(scale), "qpos": qpos}
+        entry.update({key: kind(values[i]) for key, values, kind in columns})
+        out.append(entry)
     return out
 
 
 def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np.ndarray]:
-    """A GraspSet (energies NaN, flags False) and the per-grasp scales (N,) from the reference's dicts."""
+    """A GraspSet and the per-grasp scales (N,) from the reference's dicts. Fields an entry lacks are NaN / False
+    (not computed); :func:`absent_fields` says which keys were missing."""
     entries = list(entries)
     n = len(entries)
     names = list(hand.joint_names)
@@ -65,6 +96,7 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
     eul = np.zeros((n, 3))
     joints = np.zeros((n, len(names)))
     scales = np.zeros(n)
+    extra = {key: np.full(n, False if kind is bool else np.nan) for key, _, kind in EXTRA_FIELDS}
     for i, e in enumerate(entries):
         try:
             qpos = e["qpos"]
@@ -72,21 +104,30 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
             pos[i] = [qpos[k] for k in _T]
             eul[i] = [qpos[k] for k in _R]
             joints[i] = [qpos[k] for k in names]
-        except (KeyError, TypeError, ValueError) as err:
+            for key, _, kind in EXTRA_FIELDS:
+                if key in e:
+                    extra[key][i] = kind(e[key])
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise InputError(what, f"entry {i} is not a DexGraspNet grasp (missing or bad {err})") from None
     if not (np.isfinite(pos).all() and np.isfinite(eul).all() and np.isfinite(joints).all()):
         raise InputError(what, "grasps hold NaN or infinite values")
-    nan = np.full(n, np.nan, np.float32)
+    values = {field: extra[key].astype(bool if kind is bool else np.float32) for key, field, kind in EXTRA_FIELDS}
     g = GraspSet(hand=hand.name, joint_names=tuple(names), root_position=pos.astype(np.float32),
                  root_orientation=matrix_to_wxyz(euler_sxyz_to_matrix(eul)).astype(np.float32),
-                 joint_positions=joints.astype(np.float32), energy=nan.copy(),
-                 terms={k: nan.copy() for k in ENERGY_TERMS}, passed_filter=np.zeros(n, bool))
+                 joint_positions=joints.astype(np.float32),
+                 terms={f[len("terms."):]: values.pop(f) for f in list(values) if f.startswith("terms.")}, **values)
     return g, scales
+
+
+def absent_fields(entries) -> list[str]:
+    """The EXTRA_FIELDS keys that no entry carries (the reference's own files lack all but the energies)."""
+    entries = list(entries)
+    return [key for key, _, _ in EXTRA_FIELDS if not any(isinstance(e, dict) and key in e for e in entries)]
 
 
 def save_reference(path: str, grasps: GraspSet, scale: float) -> str:
     """Write the reference's ``.npy`` (an object array of dicts), atomically."""
-    if not str(path).endswith(".npy"):
+    if not str(path).lower().endswith(".npy"):
         raise InputError(path, "DexGraspNet files end in .npy")
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
@@ -94,14 +135,28 @@ def save_reference(path: str, grasps: GraspSet, scale: float) -> str:
     return path
 
 
-def load_reference(path: str, hand) -> tuple[GraspSet, np.ndarray]:
-    """Read a reference ``.npy``; returns the grasps and their scales (N,)."""
+def read_reference_entries(path: str) -> list:
+    """The entries of a reference ``.npy`` (a list of dicts), or InputError naming the file."""
     import os
 
     if not os.path.isfile(path):
-        raise InputError(path, "file not found")
+        raise InputError(path, "file not found" if not os.path.isdir(path) else "is a directory, not a .npy file")
+    if os.path.getsize(path) == 0:
+        raise InputError(path, "empty file (0 bytes), not a .npy file")
     try:
         data = np.load(path, allow_pickle=True)
     except Exception as e:  # numpy raises several types for non-npy input
-        raise InputError(path, f"not a .npy file ({type(e).__name__})") from None
-    return from_reference(data.tolist() if data.ndim else [data.item()], hand, what=path)
+        raise InputError(path, f"not a .npy file, or a truncated one ({type(e).__name__})") from None
+    if not isinstance(data, np.ndarray):
+        raise InputError(path, "holds several arrays (an .npz?), not DexGraspNet grasps")
+    entries = data.tolist() if data.ndim else [data.item()]
+    if not isinstance(entries, list):
+        entries = [entries]
+    if len(entries) == 0:
+        raise InputError(path, "holds no grasps (an empty array)")
+    return entries
+
+
+def load_reference(path: str, hand) -> tuple[GraspSet, np.ndarray]:
+    """Read a reference ``.npy``; returns the grasps and their scales (N,)."""
+    return from_reference(read_reference_entries(path), hand, what=path)

@@ -88,11 +88,11 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     surface = sample_surface_points(obj, config.object_points, seed=config.seed)
     obj_arrays = ObjectArrays(obj.vertices, obj.faces, surface, device)
     hand_arrays = HandArrays.upload(hand, device)
-    timings["setup"] = time.perf_counter() - t0
 
     n_total = int(config.num_grasps)
     per_grasp = memory_per_grasp(hand_arrays, obj_arrays, config.annealing.n_contact)
     batch = int(config.batch_size or auto_batch_size(n_total, per_grasp, device))
+    timings["setup"] = time.perf_counter() - t0  # the memory probe included: its first launch may be slow
     timings["bytes_per_grasp"] = float(per_grasp)
     timings["batch"] = float(batch)
     ac = config.annealing

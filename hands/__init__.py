@@ -18,6 +18,7 @@ from dgn_warp.errors import InputError
 
 from .mjcf import read_mjcf
 from .model import GeomType, HandModel, VisualMesh
+from .spec import check_spec
 
 __all__ = ["GeomType", "HandModel", "VisualMesh", "load_hand", "builtin_hands"]
 
@@ -96,10 +97,15 @@ def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandMode
         raise InputError(f"hand '{name_or_path}'",
                          f"unknown hand; built-in hands are {', '.join(builtin_hands())}, or pass a hand spec .json")
     try:
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             spec = json.load(f)
     except json.JSONDecodeError as e:
         raise InputError(path, f"malformed hand spec JSON ({e})") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "malformed hand spec JSON (not UTF-8 text)") from None
+    except OSError as e:
+        raise InputError(path, f"cannot read hand spec ({e.strerror or e})") from None
+    check_spec(spec, path)
     kin = read_spec_kinematics(spec, path)
     gen = spec.get("generated")
     if not gen:

@@ -66,7 +66,9 @@ def test_malformed_hand_spec_and_mjcf(tmp_path, capsys):
     mjcf.write_text("<mujoco><worldbody><body name='palm'>")
     spec2 = tmp_path / "hand.json"
     spec2.write_text('{"mjcf": {"file": "broken.xml", "root_body": "palm"}, "canonical_pose": {}, '
-                     '"palm_normal": [0, -1, 0], "palm_center": [0, 0, 0], "generated": {"contact_links": []}}')
+                     '"palm_normal": [0, -1, 0], "palm_center": [0, 0, 0], "generated": {"contact_links": [], '
+                     '"contact_points": [], "contact_normals": [], "sphere_links": [], "sphere_centers": [], '
+                     '"sphere_radii": [], "sphere_pairs": []}}')
     rc = cli_main(["synth", "--hand", str(spec2), "--out", str(out), "--quiet"])
     assert_clean_error(rc, capsys.readouterr().err, "broken.xml", str(out))
 
@@ -75,8 +77,8 @@ def test_bad_arguments(tmp_path, capsys):
     out = tmp_path / "out.usda"
     rc = cli_main(["synth", "--out", str(tmp_path / "grasps.txt"), "--quiet"])
     assert_clean_error(rc, capsys.readouterr().err, "grasps.txt", str(out))
-    rc = cli_main(["synth", "--out", str(tmp_path / "no" / "such" / "dir.usda"), "--quiet"])
-    assert_clean_error(rc, capsys.readouterr().err, "does not exist", str(out))
+    rc = cli_main(["synth", "--out", str(tmp_path / "a_dir"), "--quiet"])  # no extension: not a stage
+    assert_clean_error(rc, capsys.readouterr().err, "a_dir", str(out))
     import warp as wp
 
     if not wp.is_cuda_available():
