@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import threading
 import time
 
 from dgn_warp.errors import InputError
@@ -437,13 +438,25 @@ def cmd_info(a) -> int:
     return 0
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``finally`` runs (temporary outputs are removed)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    import signal
+
     import warp as wp
 
     from dgn_warp.devices import init_warp
 
     wp.config.log_level = wp.LOG_WARNING  # compile times are reported in our own summary
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         init_warp()
         commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
@@ -455,6 +468,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("dgn-warp: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("dgn-warp: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,33 @@ def _default_mode() -> int:
     return 0o666 & ~umask
 
 
+def _remove_orphans(folder: str, prefix: str) -> None:
+    """Remove temporary files of ``prefix`` left by writers that were killed (SIGKILL, power loss) mid-write.
+
+    The writer's pid is part of the name; a file whose writer no longer runs is an orphan. A writer that is still
+    running (another process writing the same target) keeps its file.
+    """
+    try:
+        names = [n for n in os.listdir(folder) if n.startswith(prefix)]
+    except OSError:
+        return
+    for name in names:
+        pid_text = name[len(prefix):].split("-", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid_text), 0)
+            continue  # alive (or not ours to signal): leave it
+        except ProcessLookupError:
+            pass
+        except OSError:
+            continue
+        try:
+            os.remove(os.path.join(folder, name))
+        except OSError:
+            pass
+
+
 @contextlib.contextmanager
 def atomic_path(path: str, suffix: str | None = None, mode: int | None = None):
     """Yield a temporary path beside ``path``; on success it is renamed to ``path``, on error removed.
@@ -25,7 +52,9 @@ def atomic_path(path: str, suffix: str | None = None, mode: int | None = None):
     folder = os.path.dirname(path)
     os.makedirs(folder, exist_ok=True)
     suffix = suffix if suffix is not None else os.path.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", suffix=suffix, dir=folder)
+    prefix = ".tmp-" + os.path.basename(path) + "-"
+    _remove_orphans(folder, prefix)
+    fd, tmp = tempfile.mkstemp(prefix=f"{prefix}{os.getpid()}-", suffix=suffix, dir=folder)
     os.close(fd)
     try:
         yield tmp

@@ -192,6 +192,8 @@ def _read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
         )
     if os.path.getsize(path) == 0:
         raise InputError(path, "empty mesh (the file is empty)")
+    if ext == ".stl":
+        _check_stl(path)
     try:
         # force="mesh" concatenates every geometry of a scene (GLB) with its transform applied
         loaded = trimesh.load(path, file_type=ext[1:], force="mesh", process=False)
@@ -204,6 +206,30 @@ def _read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise InputError(path, "cannot read mesh (a face refers to a vertex that does not exist)")
     return vertices, faces
+
+
+def _check_stl(path: str) -> None:
+    """InputError for a truncated or corrupt STL, which trimesh reads as an empty mesh without a word.
+
+    A binary STL is an 80-byte header, a uint32 triangle count and 50 bytes per triangle, so its size is known
+    from the count. An ASCII one starts with "solid" and ends with "endsolid" (binary headers may start with
+    "solid" too, so the size test comes first).
+    """
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        head = f.read(84)
+        count = int(np.frombuffer(head[80:84], dtype="<u4")[0]) if len(head) == 84 else None
+        if count is not None and 84 + 50 * count == size:
+            return
+        if head.lstrip().lower().startswith(b"solid"):
+            f.seek(max(0, size - 4096))
+            if b"endsolid" in f.read().lower():
+                return
+            raise InputError(path, "truncated or corrupt ASCII STL (no 'endsolid' at the end); re-export the mesh")
+    if count is None:
+        raise InputError(path, f"truncated or corrupt binary STL ({size} bytes, shorter than the 84-byte header)")
+    raise InputError(path, f"truncated or corrupt binary STL (its header promises {count} triangles, "
+                           f"{84 + 50 * count} bytes, the file has {size}); re-export the mesh")
 
 
 def _clean(vertices: np.ndarray, faces: np.ndarray, *, what: str):
