@@ -116,6 +116,7 @@ def load_object(source: str, *, scale: float = 0.1, make_watertight: bool = True
         vertices, faces = _read_mesh_file(source)
 
     mesh = _clean(vertices, faces, what=source)
+    del vertices, faces  # the raw arrays are as big as the mesh: free them before the repair's peak
     was_watertight = bool(mesh.is_watertight)
     repair = "none"
     if make_watertight:
@@ -201,6 +202,16 @@ def _read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
         faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     except Exception as exc:  # trimesh raises anything from IndexError to struct.error on broken files
         raise InputError(path, f"cannot read mesh ({_short_reason(exc)})") from exc
+    if len(faces) == 0:
+        points = len(vertices)
+        if points == 0:  # force="mesh" turns a point cloud into an empty mesh: look at what the file really holds
+            try:
+                points = len(getattr(trimesh.load(path, file_type=ext[1:], process=False), "vertices", ()))
+            except Exception:  # unreadable as anything: reported as empty below
+                points = 0
+        if points:
+            raise InputError(path, f"no triangles, only {points} points (a point cloud?); dgn-warp needs a "
+                                   "triangle mesh: reconstruct a surface from the points first")
     if len(vertices) == 0 or len(faces) == 0:
         raise InputError(path, f"empty mesh ({len(vertices)} vertices, {len(faces)} triangles could be read)")
     if faces.min() < 0 or faces.max() >= len(vertices):
@@ -324,7 +335,10 @@ def _make_watertight(mesh, *, what: str):
     import trimesh
 
     if mesh.is_watertight:
-        _orient_outward(mesh)
+        # fix_normals walks a networkx graph of every face (gigabytes for a million faces): skip it where no face
+        # can be wrong, one consistently wound body of positive volume
+        if not (mesh.is_winding_consistent and mesh.body_count == 1 and mesh.volume > 0.0):
+            _orient_outward(mesh)
         if _is_solid(mesh):
             return mesh, "none"
 

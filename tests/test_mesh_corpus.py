@@ -1,0 +1,52 @@
+"""The mesh corpus (tests/mesh_corpus.py): every real-world defect either synthesizes grasps, end to end through
+the CLI, or is refused with one line that names the file, what is wrong and what to do."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import mesh_corpus
+from dgn_warp.cli import main
+
+SYNTHESIZES = [b.__name__ for b in mesh_corpus.BUILT] + [os.path.basename(p) for p in mesh_corpus.shipped_meshes()]
+# mesh -> what the one error line must say
+REFUSED = {"point_cloud": "no triangles"}
+
+
+def _mesh_path(name: str, folder: str) -> str:
+    for build in (*mesh_corpus.BUILT, mesh_corpus.point_cloud):
+        if build.__name__ == name:
+            return build(folder)
+    return next(p for p in mesh_corpus.shipped_meshes() if os.path.basename(p) == name)
+
+
+@pytest.mark.parametrize("name", SYNTHESIZES)
+def test_mesh_synthesizes_grasps(name, tmp_path, capfd):
+    from dgn_warp.stages import read_grasp_stage
+
+    mesh = _mesh_path(name, str(tmp_path))
+    out = tmp_path / "grasps.usda"
+    rc = main(["synth", "--object", mesh, "--num", "2", "--steps", "5", "--scale", "0.08", "--out", str(out),
+               "--quiet"])
+    err = capfd.readouterr().err
+    assert rc == 0, err
+    assert "Traceback" not in err
+    grasps, info = read_grasp_stage(str(out))
+    assert len(grasps) == 2
+    assert np.all(np.isfinite(grasps.energy)) and np.all(np.isfinite(grasps.root_position))
+    # normalized as promised whatever the file's units: the farthest vertex lies --scale from the origin
+    assert np.linalg.norm(info["object_vertices"], axis=1).max() == pytest.approx(0.08, rel=1e-5)
+
+
+@pytest.mark.parametrize("name", sorted(REFUSED))
+def test_mesh_is_refused_with_one_line(name, tmp_path, capfd):
+    mesh = _mesh_path(name, str(tmp_path))
+    out = tmp_path / "grasps.usda"
+    rc = main(["synth", "--object", mesh, "--num", "2", "--steps", "5", "--out", str(out), "--quiet"])
+    lines = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, lines
+    assert os.path.basename(mesh) in lines[0] and REFUSED[name] in lines[0]
+    assert not out.exists()
