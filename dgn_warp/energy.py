@@ -39,9 +39,9 @@ class ObjectArrays:
                  winding: bool | None = None):
         device = wp.get_device(device)
         if winding is None:
-            import trimesh
+            from dgn_warp.objects import is_watertight
 
-            winding = not trimesh.Trimesh(vertices, faces, process=False).is_watertight
+            winding = not is_watertight(vertices, faces)
         self.winding = int(bool(winding))
         self.device = device
         self.points = wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=device)

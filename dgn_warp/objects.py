@@ -117,7 +117,7 @@ def load_object(source: str, *, scale: float = 0.1, make_watertight: bool = True
 
     mesh = _clean(vertices, faces, what=source)
     del vertices, faces  # the raw arrays are as big as the mesh: free them before the repair's peak
-    was_watertight = bool(mesh.is_watertight)
+    was_watertight = is_watertight(mesh.vertices, mesh.faces)
     repair = "none"
     if make_watertight:
         mesh, repair = _make_watertight(mesh, what=source)
@@ -148,9 +148,7 @@ def object_from_arrays(vertices: np.ndarray, faces: np.ndarray, *, scale: float,
     faces = np.ascontiguousarray(faces, dtype=np.int32)
     if len(faces) == 0 or not np.all(np.isfinite(vertices)):
         raise InputError(source, "object mesh is empty or has non-finite vertices")
-    import trimesh
-
-    watertight = bool(trimesh.Trimesh(vertices, faces, process=False).is_watertight)
+    watertight = is_watertight(vertices, faces)
     vertices.setflags(write=False)
     faces.setflags(write=False)
     return ObjectAsset(name=os.path.basename(source) or source, source=source, vertices=vertices, faces=faces,
@@ -305,9 +303,64 @@ def _content_hash(vertices: np.ndarray, faces: np.ndarray, scale: float) -> str:
 # repair
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class MeshTopology:
+    """What the repair decides on, computed from the face array alone with a few integer arrays of 3F entries.
+
+    trimesh's own properties (is_watertight, body_count, volume) build and cache F x 3 x 3 float arrays and a face
+    adjacency graph: ~1.2 GB transient for a million faces. This is ~0.15 GB.
+    """
+
+    watertight: bool  # every edge is shared by exactly two faces
+    winding_consistent: bool  # ... which traverse it in opposite directions
+    bodies: int  # connected components over shared vertices
+    volume: float  # signed, [unit^3]; positive for an outward-wound closed mesh
+
+
+_VOLUME_CHUNK = 1 << 18  # faces per chunk of the signed-volume sum (bounds the float temporaries)
+
+
+def mesh_topology(vertices: np.ndarray, faces: np.ndarray) -> MeshTopology:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    n = max(len(vertices), 1)
+    tail = faces.ravel()
+    head = faces[:, [1, 2, 0]].ravel()
+    key = np.minimum(tail, head) * n + np.maximum(tail, head)
+    order = np.argsort(key)
+    key = key[order]
+    boundaries = np.flatnonzero(np.diff(key)) + 1
+    counts = np.diff(np.concatenate([[0], boundaries, [len(key)]]))
+    watertight = bool(len(counts) and np.all(counts == 2))
+    # closed: the sorted edges come in pairs, which are consistently wound when they run opposite ways
+    forward = (tail < head)[order]
+    winding = bool(watertight and np.all(forward[0::2] != forward[1::2]))
+    del key, order, boundaries, counts, forward
+    used = np.unique(faces)
+    graph = coo_matrix((np.ones(len(tail), np.int8), (tail, head)), shape=(len(vertices), len(vertices)))
+    bodies = connected_components(graph, directed=False)[1][used]
+    del graph, tail, head
+    volume = 0.0
+    for start in range(0, len(faces), _VOLUME_CHUNK):
+        f = faces[start:start + _VOLUME_CHUNK]
+        a, b, c = vertices[f[:, 0]], vertices[f[:, 1]], vertices[f[:, 2]]
+        volume += float(np.einsum("ij,ij->", a, np.cross(b, c))) / 6.0
+    return MeshTopology(watertight=watertight, winding_consistent=winding, bodies=len(np.unique(bodies)),
+                        volume=volume)
+
+
+def is_watertight(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """Every edge shared by exactly two faces (trimesh's is_watertight, without its memory cost)."""
+    return mesh_topology(vertices, faces).watertight
+
+
 def _is_solid(mesh) -> bool:
     """Closed, consistently wound, positive volume."""
-    return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0.0)
+    t = mesh_topology(mesh.vertices, mesh.faces)
+    return bool(t.watertight and t.winding_consistent and t.volume > 0.0)
 
 
 def _holes_are_simple_loops(mesh) -> bool:
@@ -334,10 +387,11 @@ def _make_watertight(mesh, *, what: str):
     """(watertight trimesh.Trimesh, repair step name); see the module docstring for the order and the reasons."""
     import trimesh
 
-    if mesh.is_watertight:
+    topology = mesh_topology(mesh.vertices, mesh.faces)
+    if topology.watertight:
         # fix_normals walks a networkx graph of every face (gigabytes for a million faces): skip it where no face
         # can be wrong, one consistently wound body of positive volume
-        if not (mesh.is_winding_consistent and mesh.body_count == 1 and mesh.volume > 0.0):
+        if not (topology.winding_consistent and topology.bodies == 1 and topology.volume > 0.0):
             _orient_outward(mesh)
         if _is_solid(mesh):
             return mesh, "none"

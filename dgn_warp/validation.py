@@ -329,8 +329,8 @@ class _Runner:
         self.obj_indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
         self.mesh = wp.Mesh(points=self.obj_points, indices=self.obj_indices, support_winding_number=True)
         self.obj_radius = float(np.linalg.norm(vertices, axis=1).max())
-        import trimesh  # sign test of the object distance: face normals when closed, else the winding number
-        self.winding = int(not trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False).is_watertight)
+        from dgn_warp.objects import is_watertight  # sign test of the object distance: face normals when closed,
+        self.winding = int(not is_watertight(vertices, faces))  # else the winding number
 
         model, layout = build_model(hand, parts, config.scene_params(), self.world_count, device=device)
         self.model, self.layout = model, layout

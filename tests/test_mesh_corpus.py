@@ -50,3 +50,20 @@ def test_mesh_is_refused_with_one_line(name, tmp_path, capfd):
     assert rc == 2 and len(lines) == 1, lines
     assert os.path.basename(mesh) in lines[0] and REFUSED[name] in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("build", mesh_corpus.BUILT, ids=lambda b: b.__name__)
+def test_cheap_topology_agrees_with_trimesh(build, tmp_path):
+    """load_object decides its repair on mesh_topology (a fraction of trimesh's memory); it must agree."""
+    import trimesh
+
+    from dgn_warp.objects import mesh_topology
+
+    mesh = trimesh.load(build(str(tmp_path)), force="mesh", process=False)
+    mesh.merge_vertices()  # as load_object's cleaning does: files store unmerged seams
+    t = mesh_topology(mesh.vertices, mesh.faces)
+    assert t.watertight == mesh.is_watertight
+    assert t.winding_consistent == (mesh.is_watertight and mesh.is_winding_consistent)
+    if t.watertight:  # an open mesh's volume depends on the reference point each library picks
+        assert t.volume == pytest.approx(mesh.volume, rel=1e-9, abs=1e-12)
+    assert t.bodies >= 1

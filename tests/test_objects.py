@@ -120,7 +120,7 @@ def _write(path, data: bytes | str) -> str:
 BROKEN = {
     "empty.obj": ("", "empty mesh"),
     "empty.stl": (b"", "empty mesh"),
-    "garbage.stl": (bytes(range(256)) * 3, "empty mesh"),
+    "garbage.stl": (bytes(range(256)) * 3, "truncated or corrupt binary STL"),
     "garbage.glb": (b"\x00\x01garbage" * 40, "cannot read mesh"),
     "garbage.ply": (b"\x00\x01garbage" * 40, "cannot read mesh"),
     "nan.obj": ("v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n", "NaN or infinite"),
@@ -128,7 +128,7 @@ BROKEN = {
     "collinear.obj": ("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", "degenerate mesh"),
     "degenerate.obj": ("v 0 0 0\nv 1 1 1\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 1 4\nf 5 5 5\n", "degenerate mesh"),
     "flat.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n", "degenerate mesh"),
-    "points.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "empty mesh"),
+    "points.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no triangles, only 3 points"),
     "badindex.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "cannot read mesh"),
     "cloud.xyz": ("0 0 0\n1 0 0\n", "unknown mesh format"),
 }
