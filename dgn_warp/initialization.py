@@ -83,9 +83,10 @@ def initial_poses(hand: HandModel, object_vertices: np.ndarray, object_faces: np
     import trimesh
 
     from dgn_warp.hands.generate import farthest_point_sampling
+    from dgn_warp.objects import convex_hull_mesh
 
     rng = np.random.default_rng(seed)
-    hull = trimesh.Trimesh(object_vertices, object_faces, process=False).convex_hull
+    hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~1 GB less on 1M faces
     samples, face = trimesh.sample.sample_surface(hull, max(config.hull_samples, n), seed=int(rng.integers(2**31)))
     pick = farthest_point_sampling(samples, n, seed=int(rng.integers(2**31)))
     if len(pick) < n:

@@ -773,6 +773,47 @@ def _write_parts(path: str, parts: list[tuple[np.ndarray, np.ndarray]]) -> None:
 
 
 # ----------------------------------------------------------------------------------------------------------------
+# convex hull
+
+
+def convex_hull_mesh(vertices: np.ndarray):
+    """The convex hull of ``vertices`` (V, 3) as a ``trimesh.Trimesh`` with outward faces: trimesh's ``convex_hull``
+    (same Qhull options, the same faces in the same order) without its clean-up pass.
+
+    That pass (``process=True`` and ``fix_normals``) merges vertices and walks a graph of every hull face; for a
+    convex million-face object it took ~1 GB and ~10 s. Both are no-ops on a hull whose faces were each oriented
+    away from the centroid: Qhull's vertices are distinct points, and every face of a convex polytope has the
+    centroid behind it.
+    """
+    import trimesh
+    from scipy.spatial import ConvexHull, QhullError
+
+    points = np.asarray(vertices, dtype=np.float64)
+    try:
+        hull = ConvexHull(points, qhull_options="QbB Pp Qt")
+    except QhullError:
+        hull = ConvexHull(points, qhull_options="QJ")  # trimesh's retry: joggle degenerate input
+    keep = np.sort(hull.vertices)
+    remap = np.zeros(len(points), dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    faces = remap[hull.simplices]
+    points = points[keep]
+    tri = points[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(cross, axis=1)
+    valid = length > 1e-12  # trimesh's unitize threshold: zero-area faces have no direction
+    faces, cross, length, tri = faces[valid], cross[valid], length[valid], tri[valid]
+    centres = tri.mean(axis=1)
+    area = 0.5 * length
+    centroid = np.average(centres, weights=area, axis=0) if area.sum() > 0 else points.mean(axis=0)
+    normals = cross / length[:, None]
+    backwards = np.einsum("ij,ij->i", normals, centres - centroid) < 0.0
+    faces[backwards] = faces[backwards][:, ::-1]
+    normals[backwards] *= -1.0
+    return trimesh.Trimesh(vertices=points, faces=faces, face_normals=normals, process=False)
+
+
+# ----------------------------------------------------------------------------------------------------------------
 # surface sampling
 
 

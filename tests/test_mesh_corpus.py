@@ -67,3 +67,21 @@ def test_cheap_topology_agrees_with_trimesh(build, tmp_path):
     if t.watertight:  # an open mesh's volume depends on the reference point each library picks
         assert t.volume == pytest.approx(mesh.volume, rel=1e-9, abs=1e-12)
     assert t.bodies >= 1
+
+
+@pytest.mark.parametrize("source", ["mug", "bottle", "plate", "box", "cylinder", "sphere", "several_bodies",
+                                    "duplicate_vertices", "millimetres", "boolean_union"])
+def test_cheap_convex_hull_is_trimeshs_hull(source, tmp_path):
+    """Initialization samples palm anchors on convex_hull_mesh; it must be trimesh's hull, face for face."""
+    import trimesh
+
+    from dgn_warp.objects import convex_hull_mesh, load_object
+
+    if source not in ("mug", "bottle", "plate", "box", "cylinder", "sphere"):
+        source = _mesh_path(source, str(tmp_path))
+    obj = load_object(source)
+    ours, theirs = convex_hull_mesh(obj.vertices), trimesh.Trimesh(obj.vertices, obj.faces, process=False).convex_hull
+    np.testing.assert_array_equal(ours.faces, theirs.faces)
+    np.testing.assert_allclose(ours.vertices, theirs.vertices)
+    np.testing.assert_allclose(ours.face_normals, theirs.face_normals, atol=1e-12)
+    assert ours.is_watertight and ours.is_winding_consistent and ours.volume > 0
