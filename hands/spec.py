@@ -120,8 +120,8 @@ def check_spec(spec, path: str) -> None:
     if math.sqrt(sum(float(x) ** 2 for x in spec["palm_normal"])) < 1e-9:
         c.fail("palm_normal", "must not be the zero vector")
 
-    if "generated" not in spec or not spec["generated"]:
-        raise InputError(path, "hand spec field 'generated' is missing; run python -m dgn_warp.hands.generate on it")
+    if not spec.get("generated"):
+        return  # a new spec before `python -m dgn_warp.hands.generate`: load_hand says so, after reading its kinematics
     g = spec["generated"]
     if not isinstance(g, dict):
         c.fail("generated", f"must be an object, got {_describe(g)}")

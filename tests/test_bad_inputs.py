@@ -174,7 +174,7 @@ def _cases(f, ro):
         "synth-spec-no-palm-normal": s("--hand", d / "no_palm_normal.json", needle="'palm_normal' is missing"),
         "synth-spec-no-palm-center": s("--hand", d / "no_palm_center.json", needle="'palm_center' is missing"),
         "synth-spec-no-canonical-pose": s("--hand", d / "no_canonical.json", needle="'canonical_pose' is missing"),
-        "synth-spec-no-generated": s("--hand", d / "no_generated.json", needle="'generated' is missing"),
+        "synth-spec-no-generated": s("--hand", d / "no_generated.json", needle="no 'generated' block; run python -m dgn_warp.hands.generate"),
         "synth-spec-no-kinematics": s("--hand", d / "no_kinematics.json", needle="'mjcf' is missing"),
         "synth-spec-no-root-body": s("--hand", d / "no_root_body.json", needle="'mjcf.root_body' is missing"),
         "synth-spec-short-normal": s("--hand", d / "short_normal.json", needle="'palm_normal' must be a list of 3"),
