@@ -86,7 +86,7 @@ def initial_poses(hand: HandModel, object_vertices: np.ndarray, object_faces: np
     from dgn_warp.objects import convex_hull_mesh
 
     rng = np.random.default_rng(seed)
-    hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~1 GB less on 1M faces
+    hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
     samples, face = trimesh.sample.sample_surface(hull, max(config.hull_samples, n), seed=int(rng.integers(2**31)))
     pick = farthest_point_sampling(samples, n, seed=int(rng.integers(2**31)))
     if len(pick) < n:

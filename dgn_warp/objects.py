@@ -781,9 +781,9 @@ def convex_hull_mesh(vertices: np.ndarray):
     (same Qhull options, the same faces in the same order) without its clean-up pass.
 
     That pass (``process=True`` and ``fix_normals``) merges vertices and walks a graph of every hull face; for a
-    convex million-face object it took ~1 GB and ~10 s. Both are no-ops on a hull whose faces were each oriented
-    away from the centroid: Qhull's vertices are distinct points, and every face of a convex polytope has the
-    centroid behind it.
+    convex million-face object it took ~0.5 GB (benchmarks/RESULTS.md). Both are no-ops on a hull whose faces were
+    each oriented away from the centroid: Qhull's vertices are distinct points, and every face of a convex polytope
+    has the centroid behind it.
     """
     import trimesh
     from scipy.spatial import ConvexHull, QhullError
