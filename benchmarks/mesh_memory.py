@@ -67,7 +67,8 @@ def main() -> None:
     sys.path.insert(0, os.path.join(HERE, "..", "tests"))
     import mesh_corpus
 
-    print(f"{'faces':>9}  {'import':>8}  {'load_object':>11}  {'synthesize':>10}  {'write':>8}  {'wall':>7}   (peak RSS, MiB)")
+    print(f"{'faces':>9}  {'import':>8}  {'load_object':>11}  {'synthesize':>10}  {'write':>8}  {'wall':>7}"
+          "   (peak RSS, MiB)")
     for n in a.faces:
         with tempfile.TemporaryDirectory() as d:
             path = mesh_corpus.large_sphere(d, n, "sphere.ply")

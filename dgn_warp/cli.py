@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import threading
 import time
@@ -213,7 +214,8 @@ def cmd_synth(a) -> int:
         (f"mean contact distance ({which})", f"{1000 * float(np.mean(g.contact_distance_max[sel])):.2f} mm (max over contacts)"),
         (f"max penetration ({which})", f"{1000 * float(np.max(g.max_penetration[sel])):.2f} mm"),
         *validation_rows,
-        ("time: load / compile / set-up / init", f"{t_load:.1f} s / {t_compile:.1f} s / {tm['setup']:.1f} s / {tm['init']:.1f} s"),
+        ("time: load / compile / set-up / init",
+         f"{t_load:.1f} s / {t_compile:.1f} s / {tm['setup']:.1f} s / {tm['init']:.1f} s"),
         ("time: optimize / evaluate" + (" / validate" if a.validate else "") + " / write",
          f"{tm['optimize']:.1f} s / {tm['evaluate']:.1f} s / " + (f"{t_validate:.1f} s / " if a.validate else "")
          + f"{t_write:.1f} s"),
@@ -446,17 +448,41 @@ def _on_sigterm(signum, frame):
     raise _Terminated()
 
 
+def _interrupt_in_destructor(previous_hook):
+    """A ``sys.unraisablehook`` for Ctrl-C or SIGTERM landing inside a destructor (a Warp array's ``__del__``).
+
+    Python cannot raise out of a destructor: it prints "Exception ignored in ..." with a traceback and goes on, so
+    the interrupt would be both noisy and lost. Instead the signal is sent again, a moment later from a helper
+    thread (sent from here, its handler would run inside this hook and be ignored once more), and the handler
+    raises in the main thread outside the destructor.
+    """
+
+    def resend(signum):
+        time.sleep(0.05)
+        os.kill(os.getpid(), signum)
+
+    def hook(info):
+        if isinstance(info.exc_value, (KeyboardInterrupt, _Terminated)):
+            signum = signal.SIGINT if isinstance(info.exc_value, KeyboardInterrupt) else signal.SIGTERM
+            threading.Thread(target=resend, args=(signum,), daemon=True).start()
+        else:
+            previous_hook(info)
+
+    return hook
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    import signal
-
     import warp as wp
 
     from dgn_warp.devices import init_warp
 
     wp.config.log_level = wp.LOG_WARNING  # compile times are reported in our own summary
-    if threading.current_thread() is threading.main_thread():
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    if in_main_thread:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous_hook = sys.unraisablehook
+        sys.unraisablehook = _interrupt_in_destructor(previous_hook)
     try:
         init_warp()
         commands = {"synth": cmd_synth, "validate": cmd_validate, "eval": cmd_eval, "convert": cmd_convert,
@@ -472,8 +498,9 @@ def main(argv=None) -> int:
         print("dgn-warp: terminated", file=sys.stderr)
         return 143
     finally:
-        if threading.current_thread() is threading.main_thread():
+        if in_main_thread:
             signal.signal(signal.SIGTERM, previous)
+            sys.unraisablehook = previous_hook
 
 
 if __name__ == "__main__":

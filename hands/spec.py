@@ -86,7 +86,8 @@ def check_spec(spec, path: str) -> None:
         c.string(u, "root_link", "urdf.root_link", required=False)
         c.string(u, "mesh_dir", "urdf.mesh_dir", required=False)
         if "mimic_tolerance" in u and not (_is_number(u["mimic_tolerance"]) and u["mimic_tolerance"] >= 0):
-            c.fail("urdf.mimic_tolerance", f"must be a non-negative number [rad], got {_describe(u['mimic_tolerance'])}")
+            c.fail("urdf.mimic_tolerance",
+                   f"must be a non-negative number [rad], got {_describe(u['mimic_tolerance'])}")
     elif "mjcf" in spec:
         m = spec["mjcf"]
         if not isinstance(m, dict):

@@ -93,6 +93,7 @@ def read_only_dir(corpus):
     ignores mode bits); /proc where neither holds (no new files can be made there)."""
     d = corpus["dir"] / "read_only"
     d.mkdir()
+    shutil.copy(corpus["stage"], d / "stage.usda")  # validate writes into its stage, eval beside it
     d.chmod(0o555)
     immutable = os.geteuid() == 0 and shutil.which("chattr") and subprocess.run(
         ["chattr", "+i", str(d)], capture_output=True).returncode == 0
@@ -174,7 +175,8 @@ def _cases(f, ro):
         "synth-spec-no-palm-normal": s("--hand", d / "no_palm_normal.json", needle="'palm_normal' is missing"),
         "synth-spec-no-palm-center": s("--hand", d / "no_palm_center.json", needle="'palm_center' is missing"),
         "synth-spec-no-canonical-pose": s("--hand", d / "no_canonical.json", needle="'canonical_pose' is missing"),
-        "synth-spec-no-generated": s("--hand", d / "no_generated.json", needle="no 'generated' block; run python -m dgn_warp.hands.generate"),
+        "synth-spec-no-generated": s("--hand", d / "no_generated.json",
+                                     needle="no 'generated' block; run python -m dgn_warp.hands.generate"),
         "synth-spec-no-kinematics": s("--hand", d / "no_kinematics.json", needle="'mjcf' is missing"),
         "synth-spec-no-root-body": s("--hand", d / "no_root_body.json", needle="'mjcf.root_body' is missing"),
         "synth-spec-short-normal": s("--hand", d / "short_normal.json", needle="'palm_normal' must be a list of 3"),
@@ -210,6 +212,8 @@ def _cases(f, ro):
         "validate-bad-device": (["validate", stage, "--device", "tpu"], "--device tpu", [stage], ()),
         "validate-bad-mu": (["validate", stage, "--mu", "-1"], "--mu", [stage], ()),
         "validate-unknown-hand": (["validate", stage, "--hand", "octopus"], "octopus", [stage], ()),
+        "validate-stage-in-read-only-folder": (["validate", f"{ro}/stage.usda", "--all"], "cannot write into folder",
+                                               [f"{ro}/stage.usda"], ()),
         # eval
         "eval-missing-stage": (["eval", d / "nope.usda"], "nope.usda: no such file", (), ()),
         "eval-junk-stage": (["eval", d / "junk.usda", "--sheet", d / "s.png"], "junk.usda", [d / "junk.usda"],
@@ -220,6 +224,8 @@ def _cases(f, ro):
                                       ()),
         "eval-sheet-read-only-folder": (["eval", stage, "--sheet", f"{ro}/s.png"], "cannot write into folder",
                                         [stage], [f"{ro}/s.png"]),
+        "eval-default-sheet-read-only-folder": (["eval", f"{ro}/stage.usda"], "cannot write into folder",
+                                                [f"{ro}/stage.usda"], [f"{ro}/stage_sheet.png"]),
         "eval-zero-count": (["eval", stage, "--count", "0"], "--count", [stage], ()),
         # convert
         "convert-npy-needs-object": (["convert", npy, d / "back.usda"], "--object", [npy], [d / "back.usda"]),

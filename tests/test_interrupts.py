@@ -97,3 +97,26 @@ def test_a_writer_killed_mid_write_leaves_no_target_and_its_orphan_is_cleared(tm
     atomic_write_text(str(target), "#usda 1.0\n")
     assert target.read_text() == "#usda 1.0\n"
     assert _leftovers(tmp_path) == []
+
+
+def test_an_interrupt_inside_a_destructor_is_raised_again_outside_it():
+    """Ctrl-C that lands in a Warp array's __del__ must neither print "Exception ignored" nor be lost."""
+    child = textwrap.dedent("""
+        import sys, time
+        from dgn_warp import cli
+        sys.unraisablehook = cli._interrupt_in_destructor(sys.unraisablehook)
+
+        class Buffer:
+            def __del__(self):
+                raise KeyboardInterrupt  # what the default SIGINT handler does when the signal lands here
+
+        try:
+            Buffer()
+            time.sleep(5)  # the re-raised signal interrupts this
+            print("lost")
+        except KeyboardInterrupt:
+            print("interrupted")
+    """)
+    p = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=60)
+    assert p.stdout.strip() == "interrupted", p.stdout + p.stderr
+    assert "Exception ignored" not in p.stderr and "Traceback" not in p.stderr
