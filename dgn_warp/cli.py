@@ -180,7 +180,7 @@ def cmd_synth(a) -> int:
                           annealing=AnnealingConfig(steps=a.steps))
     t = time.perf_counter()
     if not kernels_cached(device):
-        _notice(f"compiling kernels, first run only (about a minute on {device})")
+        _notice(f"compiling kernels, first run only ({device})")
     compile_kernels(device)
     t_compile = time.perf_counter() - t
     result = synthesize(hand, obj, cfg, device=device, progress=not a.quiet)
