@@ -98,9 +98,10 @@ class PalmAnchors:
         import trimesh
 
         from dgn_warp.hands.generate import farthest_point_sampling
+        from dgn_warp.objects import convex_hull_mesh
 
         rng = np.random.default_rng(seed)
-        hull = trimesh.Trimesh(object_vertices, object_faces, process=False).convex_hull
+        hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
         samples, face = trimesh.sample.sample_surface(hull, config.hull_samples, seed=int(rng.integers(2**31)))
         order = farthest_point_sampling(samples, min(count, config.hull_samples), seed=int(rng.integers(2**31)))
         return cls(points=np.asarray(samples[order], dtype=np.float64),

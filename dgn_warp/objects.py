@@ -116,7 +116,8 @@ def load_object(source: str, *, scale: float = 0.1, make_watertight: bool = True
         vertices, faces = _read_mesh_file(source)
 
     mesh = _clean(vertices, faces, what=source)
-    was_watertight = bool(mesh.is_watertight)
+    del vertices, faces  # the raw arrays are as big as the mesh: free them before the repair's peak
+    was_watertight = is_watertight(mesh.vertices, mesh.faces)
     repair = "none"
     if make_watertight:
         mesh, repair = _make_watertight(mesh, what=source)
@@ -147,9 +148,7 @@ def object_from_arrays(vertices: np.ndarray, faces: np.ndarray, *, scale: float,
     faces = np.ascontiguousarray(faces, dtype=np.int32)
     if len(faces) == 0 or not np.all(np.isfinite(vertices)):
         raise InputError(source, "object mesh is empty or has non-finite vertices")
-    import trimesh
-
-    watertight = bool(trimesh.Trimesh(vertices, faces, process=False).is_watertight)
+    watertight = is_watertight(vertices, faces)
     vertices.setflags(write=False)
     faces.setflags(write=False)
     return ObjectAsset(name=os.path.basename(source) or source, source=source, vertices=vertices, faces=faces,
@@ -192,6 +191,8 @@ def _read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
         )
     if os.path.getsize(path) == 0:
         raise InputError(path, "empty mesh (the file is empty)")
+    if ext == ".stl":
+        _check_stl(path)
     try:
         # force="mesh" concatenates every geometry of a scene (GLB) with its transform applied
         loaded = trimesh.load(path, file_type=ext[1:], force="mesh", process=False)
@@ -199,11 +200,45 @@ def _read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
         faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     except Exception as exc:  # trimesh raises anything from IndexError to struct.error on broken files
         raise InputError(path, f"cannot read mesh ({_short_reason(exc)})") from exc
+    if len(faces) == 0:
+        points = len(vertices)
+        if points == 0:  # force="mesh" turns a point cloud into an empty mesh: look at what the file really holds
+            try:
+                points = len(getattr(trimesh.load(path, file_type=ext[1:], process=False), "vertices", ()))
+            except Exception:  # unreadable as anything: reported as empty below
+                points = 0
+        if points:
+            raise InputError(path, f"no triangles, only {points} points (a point cloud?); dgn-warp needs a "
+                                   "triangle mesh: reconstruct a surface from the points first")
     if len(vertices) == 0 or len(faces) == 0:
         raise InputError(path, f"empty mesh ({len(vertices)} vertices, {len(faces)} triangles could be read)")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise InputError(path, "cannot read mesh (a face refers to a vertex that does not exist)")
     return vertices, faces
+
+
+def _check_stl(path: str) -> None:
+    """InputError for a truncated or corrupt STL, which trimesh reads as an empty mesh without a word.
+
+    A binary STL is an 80-byte header, a uint32 triangle count and 50 bytes per triangle, so its size is known
+    from the count. An ASCII one starts with "solid" and ends with "endsolid" (binary headers may start with
+    "solid" too, so the size test comes first).
+    """
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        head = f.read(84)
+        count = int(np.frombuffer(head[80:84], dtype="<u4")[0]) if len(head) == 84 else None
+        if count is not None and 84 + 50 * count == size:
+            return
+        if head.lstrip().lower().startswith(b"solid"):
+            f.seek(max(0, size - 4096))
+            if b"endsolid" in f.read().lower():
+                return
+            raise InputError(path, "truncated or corrupt ASCII STL (no 'endsolid' at the end); re-export the mesh")
+    if count is None:
+        raise InputError(path, f"truncated or corrupt binary STL ({size} bytes, shorter than the 84-byte header)")
+    raise InputError(path, f"truncated or corrupt binary STL (its header promises {count} triangles, "
+                           f"{84 + 50 * count} bytes, the file has {size}); re-export the mesh")
 
 
 def _clean(vertices: np.ndarray, faces: np.ndarray, *, what: str):
@@ -268,9 +303,64 @@ def _content_hash(vertices: np.ndarray, faces: np.ndarray, scale: float) -> str:
 # repair
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class MeshTopology:
+    """What the repair decides on, computed from the face array alone with a few integer arrays of 3F entries.
+
+    trimesh's own properties (is_watertight, body_count, volume) build and cache F x 3 x 3 float arrays and a face
+    adjacency graph: ~1.2 GB transient for a million faces. This is ~0.15 GB.
+    """
+
+    watertight: bool  # every edge is shared by exactly two faces
+    winding_consistent: bool  # ... which traverse it in opposite directions
+    bodies: int  # connected components over shared vertices
+    volume: float  # signed, [unit^3]; positive for an outward-wound closed mesh
+
+
+_VOLUME_CHUNK = 1 << 18  # faces per chunk of the signed-volume sum (bounds the float temporaries)
+
+
+def mesh_topology(vertices: np.ndarray, faces: np.ndarray) -> MeshTopology:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    n = max(len(vertices), 1)
+    tail = faces.ravel()
+    head = faces[:, [1, 2, 0]].ravel()
+    key = np.minimum(tail, head) * n + np.maximum(tail, head)
+    order = np.argsort(key)
+    key = key[order]
+    boundaries = np.flatnonzero(np.diff(key)) + 1
+    counts = np.diff(np.concatenate([[0], boundaries, [len(key)]]))
+    watertight = bool(len(counts) and np.all(counts == 2))
+    # closed: the sorted edges come in pairs, which are consistently wound when they run opposite ways
+    forward = (tail < head)[order]
+    winding = bool(watertight and np.all(forward[0::2] != forward[1::2]))
+    del key, order, boundaries, counts, forward
+    used = np.unique(faces)
+    graph = coo_matrix((np.ones(len(tail), np.int8), (tail, head)), shape=(len(vertices), len(vertices)))
+    bodies = connected_components(graph, directed=False)[1][used]
+    del graph, tail, head
+    volume = 0.0
+    for start in range(0, len(faces), _VOLUME_CHUNK):
+        f = faces[start:start + _VOLUME_CHUNK]
+        a, b, c = vertices[f[:, 0]], vertices[f[:, 1]], vertices[f[:, 2]]
+        volume += float(np.einsum("ij,ij->", a, np.cross(b, c))) / 6.0
+    return MeshTopology(watertight=watertight, winding_consistent=winding, bodies=len(np.unique(bodies)),
+                        volume=volume)
+
+
+def is_watertight(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """Every edge shared by exactly two faces (trimesh's is_watertight, without its memory cost)."""
+    return mesh_topology(vertices, faces).watertight
+
+
 def _is_solid(mesh) -> bool:
     """Closed, consistently wound, positive volume."""
-    return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0.0)
+    t = mesh_topology(mesh.vertices, mesh.faces)
+    return bool(t.watertight and t.winding_consistent and t.volume > 0.0)
 
 
 def _holes_are_simple_loops(mesh) -> bool:
@@ -297,8 +387,12 @@ def _make_watertight(mesh, *, what: str):
     """(watertight trimesh.Trimesh, repair step name); see the module docstring for the order and the reasons."""
     import trimesh
 
-    if mesh.is_watertight:
-        _orient_outward(mesh)
+    topology = mesh_topology(mesh.vertices, mesh.faces)
+    if topology.watertight:
+        # fix_normals walks a networkx graph of every face (gigabytes for a million faces): skip it where no face
+        # can be wrong, one consistently wound body of positive volume
+        if not (topology.winding_consistent and topology.bodies == 1 and topology.volume > 0.0):
+            _orient_outward(mesh)
         if _is_solid(mesh):
             return mesh, "none"
 
@@ -676,6 +770,47 @@ def _write_parts(path: str, parts: list[tuple[np.ndarray, np.ndarray]]) -> None:
                 )
     except OSError as exc:  # a read-only cache must not stop synthesis
         log.warning("cannot write CoACD cache %s (%s)", path, _short_reason(exc))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# convex hull
+
+
+def convex_hull_mesh(vertices: np.ndarray):
+    """The convex hull of ``vertices`` (V, 3) as a ``trimesh.Trimesh`` with outward faces: trimesh's ``convex_hull``
+    (same Qhull options, the same faces in the same order) without its clean-up pass.
+
+    That pass (``process=True`` and ``fix_normals``) merges vertices and walks a graph of every hull face; for a
+    convex million-face object it took ~0.5 GB (benchmarks/RESULTS.md). Both are no-ops on a hull whose faces were
+    each oriented away from the centroid: Qhull's vertices are distinct points, and every face of a convex polytope
+    has the centroid behind it.
+    """
+    import trimesh
+    from scipy.spatial import ConvexHull, QhullError
+
+    points = np.asarray(vertices, dtype=np.float64)
+    try:
+        hull = ConvexHull(points, qhull_options="QbB Pp Qt")
+    except QhullError:
+        hull = ConvexHull(points, qhull_options="QJ")  # trimesh's retry: joggle degenerate input
+    keep = np.sort(hull.vertices)
+    remap = np.zeros(len(points), dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    faces = remap[hull.simplices]
+    points = points[keep]
+    tri = points[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(cross, axis=1)
+    valid = length > 1e-12  # trimesh's unitize threshold: zero-area faces have no direction
+    faces, cross, length, tri = faces[valid], cross[valid], length[valid], tri[valid]
+    centres = tri.mean(axis=1)
+    area = 0.5 * length
+    centroid = np.average(centres, weights=area, axis=0) if area.sum() > 0 else points.mean(axis=0)
+    normals = cross / length[:, None]
+    backwards = np.einsum("ij,ij->i", normals, centres - centroid) < 0.0
+    faces[backwards] = faces[backwards][:, ::-1]
+    normals[backwards] *= -1.0
+    return trimesh.Trimesh(vertices=points, faces=faces, face_normals=normals, process=False)
 
 
 # ----------------------------------------------------------------------------------------------------------------

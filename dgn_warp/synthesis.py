@@ -101,10 +101,10 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
     anchors = PalmAnchors.build(obj.vertices, obj.faces, n_total, seed=job_stream_seed(job, Stream.PALM_ANCHORS),
                                 config=config.init)
-    timings["setup"] = time.perf_counter() - t0
 
     per_grasp = memory_per_grasp(hand_arrays, obj_arrays, config.annealing.n_contact)
     batch = int(config.batch_size or auto_batch_size(n_total, per_grasp, device))
+    timings["setup"] = time.perf_counter() - t0  # the memory probe included: its first launch may be slow
     timings["bytes_per_grasp"] = float(per_grasp)
     timings["batch"] = float(batch)
     ac = config.annealing
