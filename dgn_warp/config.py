@@ -22,7 +22,7 @@ class SynthesisConfig:
     init: InitConfig = InitConfig()
     weights: EnergyWeights = EnergyWeights()
     filter: FilterConfig = FilterConfig()
-    progress_interval: int = 25  # steps between progress-bar refreshes (each one synchronizes the device)
+    progress_interval: int = 25  # steps between progress-bar refreshes (each synchronizes the device); CUDA: >= 250
 
     def replace(self, **changes) -> "SynthesisConfig":
         return dataclasses.replace(self, **changes)

@@ -75,6 +75,9 @@ def auto_batch_size(n_total: int, per_grasp: int, device) -> int:
     return max(1, min(n_total, fit, 131072))
 
 
+CUDA_READOUT_STEPS = 250  # fewest steps between progress readouts on CUDA (each one waits for the device)
+
+
 def object_code(obj) -> str:
     """The name an object's grasps are keyed by: its file name without the extension, or the built-in name."""
     return os.path.splitext(obj.name)[0] or obj.name
@@ -110,6 +113,8 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
     ac = config.annealing
     results = []
     contact_idx, contact_pts = [], []
+    # each progress readout synchronizes the device; on CUDA a step takes microseconds, so read rarely there
+    readout = config.progress_interval if not device.is_cuda else max(config.progress_interval, CUDA_READOUT_STEPS)
     optimizers: dict[int, Annealer] = {}  # batch size -> its energy and optimizer buffers
     t_init = t_opt = t_eval = 0.0
     for b0 in range(0, n_total, batch):
@@ -129,7 +134,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         with _progress(ac.steps, desc, progress) as bar:
             for s in range(ac.steps):
                 opt.step()
-                if (s + 1) % config.progress_interval == 0 or s + 1 == ac.steps:
+                if (s + 1) % readout == 0 or s + 1 == ac.steps:
                     acc = opt.accepted.numpy()
                     e = opt.current_energy.numpy()
                     bar.set_postfix_str(f"E={np.nanmean(e):.3f} accept={acc.mean():.0%}", refresh=False)
