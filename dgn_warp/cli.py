@@ -108,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="no progress bar")
 
     e = sub.add_parser("eval", help="print a stage's quality table and write a contact sheet of its best grasps")
-    e.add_argument("stage", help="a grasp stage written by dgn-warp synth")
+    e.add_argument("stage", help="a grasp stage written by dgn-warp synth, or a dataset folder (dgn-warp dataset)")
     e.add_argument("--sheet", default=None,
                    help="contact-sheet PNG; missing folders are created (default: next to the stage, _sheet.png)")
     e.add_argument("--count", type=_positive_int, default=12, help="grasps on the contact sheet (default: %(default)s)")
@@ -116,8 +116,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1 (default: %(default)s)")
 
     c = sub.add_parser("convert", help="convert between a grasp stage and DexGraspNet's .npy grasp files")
-    c.add_argument("input", help="a stage (.usda/.usdc/.usd) or a DexGraspNet .npy")
-    c.add_argument("output", help="a DexGraspNet .npy or a stage; missing folders are created")
+    c.add_argument("input", help="a stage (.usda/.usdc/.usd), a DexGraspNet .npy, or a dataset folder")
+    c.add_argument("output", help="a DexGraspNet .npy or a stage; for a dataset folder, the folder to write "
+                                  "DexGraspNet's <object-code>.npy files into; missing folders are created")
+    c.add_argument("--to", choices=["dexgraspnet"], default=None,
+                   help="for a dataset folder: the layout to write (only DexGraspNet's is known)")
     c.add_argument("--object", default=None, help="for .npy -> stage: the object (built-in name or mesh file)")
     c.add_argument("--scale", type=_positive_float, default=None,
                    help="for .npy -> stage: object scale [m] (default: the file's own, if all grasps share it)")
@@ -374,6 +377,38 @@ def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
     return out
 
 
+def _is_dataset_folder(path: str) -> bool:
+    """A folder written by ``dgn-warp dataset`` (it holds the job records)."""
+    return os.path.isdir(path) and os.path.isdir(os.path.join(path, "jobs"))
+
+
+def _eval_dataset(a) -> int:
+    from dgn_warp.dataset import evaluate_dataset
+    from dgn_warp.io_utils import check_writable
+    from dgn_warp.metrics import format_table
+
+    if a.sheet is not None:
+        raise InputError("--sheet", "a dataset gets one contact sheet per object, in DIR/sheets/; drop --sheet")
+    check_writable(os.path.join(a.stage, "sheets", "probe.png"))
+    rows, paths = evaluate_dataset(a.stage, sheet_count=a.count, mu=a.mu)
+    print(format_table(rows))
+    print(f"contact sheets: {len(paths)} in {os.path.join(a.stage, 'sheets')}")
+    return 0
+
+
+def _convert_dataset(a) -> int:
+    from dgn_warp.dataset import export_dexgraspnet
+    from dgn_warp.io_utils import check_writable
+
+    if os.path.exists(a.output) and not os.path.isdir(a.output):
+        raise InputError(a.output, "is a file; converting a dataset needs a folder to write .npy files into")
+    check_writable(os.path.join(a.output, "probe.npy"))
+    paths = export_dexgraspnet(a.input, a.output)
+    print(f"{len(paths)} objects -> {a.output} (DexGraspNet's <object-code>.npy layout: scale and qpos dicts, "
+          f"the filter-passing grasps)")
+    return 0
+
+
 def _check_stage_input(stage: str) -> None:
     from dgn_warp.stages.writer import stage_format
 
@@ -451,6 +486,8 @@ def cmd_eval(a) -> int:
     from dgn_warp.metrics import format_table, quality_table
     from dgn_warp.render import render_contact_sheet
 
+    if _is_dataset_folder(a.stage):
+        return _eval_dataset(a)
     _check_stage_input(a.stage)
     sheet = a.sheet or os.path.splitext(a.stage)[0] + "_sheet.png"
     if not sheet.lower().endswith(".png"):
@@ -482,6 +519,10 @@ def cmd_convert(a) -> int:
     from dgn_warp.reference_format import absent_fields, from_reference, read_reference_entries, save_reference
     from dgn_warp.stages import write_grasp_stage
 
+    if _is_dataset_folder(a.input):
+        return _convert_dataset(a)
+    if a.to is not None:
+        raise InputError("--to", f"applies to a dataset folder, and {a.input} is not one")
     stage_ext = (".usda", ".usdc", ".usd")
     src, dst = a.input.lower(), a.output.lower()
     if src.endswith(stage_ext) and dst.endswith(".npy"):

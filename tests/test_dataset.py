@@ -301,3 +301,29 @@ def test_a_spawned_worker_can_pin_its_gpu_because_nothing_before_the_initializer
     probe = "import sys, dgn_warp.cli, dgn_warp.dataset; print(sorted(m for m in sys.modules if m.startswith('warp')))"
     p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stdout.strip() == "[]", p.stdout + p.stderr
+
+
+def test_eval_and_convert_take_a_dataset_folder(reference, tmp_path, capsys):
+    """`dgn-warp eval DIR` tables every object and writes one sheet each; `convert DIR OUT --to dexgraspnet` writes
+    one DexGraspNet .npy per object; `--to` on a stage is a one-line error."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(reference.out, out)
+    assert cli_main(["eval", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert all(label in text for label in ("ball", "brick", "total"))
+    assert sorted(os.listdir(out / "sheets")) == ["ball.png", "brick.png"]
+    assert cli_main(["convert", str(out), str(tmp_path / "npy"), "--to", "dexgraspnet"]) == 0
+    assert sorted(os.listdir(tmp_path / "npy")) == ["ball.npy", "brick.npy"]
+    kept = {r["object"]: 0 for r in reference.records.values() if r["status"] == "finished"}
+    for r in reference.records.values():
+        if r["status"] == "finished":
+            kept[r["object"]] += r["kept"]
+    for code, n in kept.items():  # the filter-passing grasps of every scale
+        path = tmp_path / "npy" / f"{code}.npy"
+        assert len(np.load(path, allow_pickle=True)) == n
+    stage = os.path.join(reference.out, reference.records["ball_scale0.1"]["stage"])
+    rc = cli_main(["convert", stage, str(tmp_path / "g.npy"), "--to", "dexgraspnet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--to" in err[0] and not (tmp_path / "g.npy").exists()
