@@ -448,7 +448,7 @@ def cmd_eval(a) -> int:
 
     from dgn_warp.contacts import grasp_q1
     from dgn_warp.io_utils import check_writable
-    from dgn_warp.metrics import format_table, quality_table
+    from dgn_warp.metrics import failure_breakdown, format_breakdown, format_table, quality_table
     from dgn_warp.render import render_contact_sheet
 
     _check_stage_input(a.stage)
@@ -462,6 +462,7 @@ def cmd_eval(a) -> int:
     if len(want):
         grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=a.mu)
     print(format_table(quality_table(grasps, hand)))
+    print(format_breakdown(failure_breakdown(grasps)))
     if len(grasps) == 0:
         _warn(f"{a.stage} holds no grasps, so no contact sheet was written")
         return 0

@@ -39,3 +39,28 @@ def passes_filter(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray
     ok &= terms["E_spen"] <= config.max_e_spen
     ok &= terms["E_joints"] <= config.max_e_joints
     return ok
+
+
+# The filter's terms, in the order reports list them: (name, what is compared with which FilterConfig threshold).
+FILTER_TERMS = ("contact distance", "penetration", "E_fc", "E_spen", "E_joints")
+
+
+def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
+                         config: FilterConfig = FilterConfig()) -> dict[str, np.ndarray]:
+    """Which term stops each grasp passing the filter: name in ``FILTER_TERMS`` (plus ``"not evaluated"``: NaN
+    E_fc, a grasp whose energies were never computed) -> (N,) bool, True where that term is over its threshold.
+
+    A grasp can fail several terms. A NaN value fails its own term (as in :func:`passes_filter`, where a NaN
+    compares False), so a grasp passes the filter exactly when no entry is True.
+    """
+    cd = np.asarray(contact_distance_max, dtype=np.float64)
+    pen = np.asarray(penetration, dtype=np.float64)
+    t = {k: np.asarray(terms[k], dtype=np.float64) for k in ("E_fc", "E_spen", "E_joints")}
+    return {
+        "not evaluated": ~np.isfinite(t["E_fc"]),
+        "contact distance": ~(cd <= config.max_contact_distance),
+        "penetration": ~(pen <= config.max_penetration),
+        "E_fc": ~(t["E_fc"] <= config.max_e_fc),
+        "E_spen": ~(t["E_spen"] <= config.max_e_spen),
+        "E_joints": ~(t["E_joints"] <= config.max_e_joints),
+    }

@@ -13,6 +13,12 @@ import numpy as np
 
 ENERGY_TERMS = ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")
 
+# ``GraspSet.direction_outcome``: per grasp and test direction (+x, -x, +y, -y, +z, -z of the object frame), -1 when
+# that run was not simulated (or not recorded: stages written before the field existed), else a bit set of
+DIRECTION_NOT_RUN = -1
+DIRECTION_TOUCHING = 1  # the object still touched the hand at the end (the paper criterion, in this direction)
+DIRECTION_STEADY = 2  # it moved and turned less than the protocol's thresholds (the strict criterion, here)
+
 
 @dataclasses.dataclass(kw_only=True)
 class GraspSet:
@@ -33,6 +39,7 @@ class GraspSet:
     max_penetration: np.ndarray | None = None  # (N,) float32 [m]
     q1: np.ndarray | None = None  # (N,) float32, Ferrari-Canny epsilon
     contact_distance_max: np.ndarray | None = None  # (N,) float32 [m], max |d| of the final contact points
+    direction_outcome: np.ndarray | None = None  # (N, 6) int8, per test direction: DIRECTION_* bits, -1 not run
 
     def __post_init__(self):
         n = len(self.root_position)
@@ -42,6 +49,8 @@ class GraspSet:
         for name in ("object_displacement", "object_rotation", "max_penetration", "q1", "contact_distance_max"):
             if getattr(self, name) is None:
                 setattr(self, name, np.full(n, np.nan, dtype=np.float32))
+        if self.direction_outcome is None:
+            self.direction_outcome = np.full((n, 6), DIRECTION_NOT_RUN, dtype=np.int8)
 
     def __len__(self) -> int:
         return len(self.root_position)

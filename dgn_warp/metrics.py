@@ -18,6 +18,7 @@ Wrench construction used by :func:`q1_epsilon` (all in the object frame, whose o
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
@@ -25,7 +26,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 __all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "QualityTable", "quality_row", "quality_table",
-           "format_table", "TABLE_COLUMNS"]
+           "format_table", "TABLE_COLUMNS", "FailureBreakdown", "failure_breakdown", "format_breakdown"]
 
 # The evaluation table: row label ("all", "validated") -> column key (see TABLE_COLUMNS) -> value, NaN = not computed.
 QualityTable = dict[str, dict[str, float]]
@@ -178,3 +179,84 @@ def format_table(rows: Mapping[str, Mapping[str, float]] | Sequence[tuple[str, M
         return "  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(cells)).rstrip()
 
     return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in body])
+
+
+# ------------------------------------------------------------------------------------------------ why grasps fail
+
+DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")  # the test directions of validation, in their order
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class FailureBreakdown:
+    """Why a grasp set's grasps fail: filter terms, and validation directions.
+
+    ``filter_terms``: for the grasps that fail the filter, how many fail each term (``FILTER_TERMS``, plus
+    ``"not evaluated"``); a grasp may fail several, so the counts can add up to more than ``failed_filter``.
+    For the validated grasps (finite ``object_displacement``) that fail a criterion: ``failed_paper`` /
+    ``failed_strict`` grasps, and per test direction (``DIRECTION_NAMES``) how many of them fail that direction
+    (``paper_directions``: the object no longer touches the hand; ``strict_directions``: it moved or turned past
+    the thresholds). A grasp that failed the penetration gate was never simulated and is in neither count.
+    ``directions_available`` is False when some failed validated grasp has no per-direction record (a stage
+    written before it was stored): the direction counts are then None.
+    """
+
+    grasps: int
+    failed_filter: int
+    filter_terms: dict[str, int]
+    validated: int
+    failed_paper: int
+    failed_strict: int
+    directions_available: bool
+    paper_directions: tuple[int, ...] | None
+    strict_directions: tuple[int, ...] | None
+
+
+def failure_breakdown(grasps, filter_config=None) -> FailureBreakdown:
+    """The :class:`FailureBreakdown` of a GraspSet under ``filter_config`` (default ``FilterConfig()``)."""
+    from dgn_warp.filter import FilterConfig, filter_term_failures
+    from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY, DIRECTION_TOUCHING
+
+    config = FilterConfig() if filter_config is None else filter_config
+    failed = ~np.asarray(grasps.passed_filter, dtype=bool)
+    per_term = filter_term_failures(grasps.terms, grasps.contact_distance_max, grasps.max_penetration, config)
+    if failed.any() and per_term["not evaluated"][failed].all():
+        terms = {"not evaluated": int(failed.sum())}  # nothing else can be said about never-evaluated grasps
+    else:
+        terms = {k: int((v & failed & ~per_term["not evaluated"]).sum()) if k != "not evaluated"
+                 else int((v & failed).sum()) for k, v in per_term.items()}
+    simulated = np.isfinite(np.asarray(grasps.object_displacement, dtype=np.float64))
+    outcome = np.asarray(grasps.direction_outcome)
+    bad_paper = simulated & ~np.asarray(grasps.sim_success, dtype=bool)
+    bad_strict = simulated & ~np.asarray(grasps.sim_success_strict, dtype=bool)
+    either = bad_paper | bad_strict
+    available = not np.any(outcome[either] == DIRECTION_NOT_RUN)
+    paper = strict = None
+    if available:
+        paper = tuple(int(v) for v in ((outcome[bad_paper] & DIRECTION_TOUCHING) == 0).sum(0))
+        strict = tuple(int(v) for v in ((outcome[bad_strict] & DIRECTION_STEADY) == 0).sum(0))
+    return FailureBreakdown(grasps=len(grasps), failed_filter=int(failed.sum()), filter_terms=terms,
+                            validated=int(simulated.sum()), failed_paper=int(bad_paper.sum()),
+                            failed_strict=int(bad_strict.sum()), directions_available=available,
+                            paper_directions=paper, strict_directions=strict)
+
+
+def format_breakdown(b: FailureBreakdown) -> str:
+    """The breakdown as the lines ``dgn-warp eval`` prints."""
+    lines = [f"failed the filter: {b.failed_filter} of {b.grasps}"]
+    if b.failed_filter:
+        lines.append("  by term (a grasp may fail several): "
+                     + ", ".join(f"{k} {v}" for k, v in b.filter_terms.items() if v or k != "not evaluated"))
+    if not b.validated:
+        lines.append("validation: no grasp validated, so no direction breakdown")
+        return "\n".join(lines)
+    lines.append(f"failed validation: paper criterion {b.failed_paper} of {b.validated}, strict {b.failed_strict} "
+                 f"of {b.validated}")
+    if b.failed_paper or b.failed_strict:
+        if not b.directions_available:
+            lines.append("  by direction: unavailable (the stage was validated before per-direction results were "
+                         "stored; run dgn-warp validate again)")
+        else:
+            for label, counts in (("paper", b.paper_directions), ("strict", b.strict_directions)):
+                lines.append(f"  {label} criterion, failed per direction: "
+                             + ", ".join(f"{d} {c}" for d, c in zip(DIRECTION_NAMES, counts)))
+    return "\n".join(lines)

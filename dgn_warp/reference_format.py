@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from dgn_warp.errors import InputError
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.grasps import DIRECTION_NOT_RUN, ENERGY_TERMS, GraspSet
 from dgn_warp.hands.kinematics import matrix_to_wxyz, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 
@@ -82,6 +82,7 @@ def to_reference(grasps: GraspSet, scale: float) -> list[dict]:
         qpos.update({n: float(v) for n, v in zip(grasps.joint_names, grasps.joint_positions[i])})
         entry = {"scale": float(scale), "qpos": qpos}
         entry.update({key: kind(values[i]) for key, values, kind in columns})
+        entry["direction_outcome"] = [int(v) for v in grasps.direction_outcome[i]]  # 6 per-direction results
         out.append(entry)
     return out
 
@@ -97,6 +98,7 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
     joints = np.zeros((n, len(names)))
     scales = np.zeros(n)
     extra = {key: np.full(n, False if kind is bool else np.nan) for key, _, kind in EXTRA_FIELDS}
+    outcome = np.full((n, 6), DIRECTION_NOT_RUN, np.int8)
     for i, e in enumerate(entries):
         try:
             qpos = e["qpos"]
@@ -107,6 +109,11 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
             for key, _, kind in EXTRA_FIELDS:
                 if key in e:
                     extra[key][i] = kind(e[key])
+            if "direction_outcome" in e:
+                row = np.asarray(e["direction_outcome"], dtype=np.int64).reshape(6)
+                if not np.all((row >= -1) & (row <= 3)):
+                    raise ValueError("direction_outcome")
+                outcome[i] = row
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise InputError(what, f"entry {i} is not a DexGraspNet grasp (missing or bad {err})") from None
     if not (np.isfinite(pos).all() and np.isfinite(eul).all() and np.isfinite(joints).all()):
@@ -114,7 +121,7 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
     values = {field: extra[key].astype(bool if kind is bool else np.float32) for key, field, kind in EXTRA_FIELDS}
     g = GraspSet(hand=hand.name, joint_names=tuple(names), root_position=pos.astype(np.float32),
                  root_orientation=matrix_to_wxyz(euler_sxyz_to_matrix(eul)).astype(np.float32),
-                 joint_positions=joints.astype(np.float32),
+                 joint_positions=joints.astype(np.float32), direction_outcome=outcome,
                  terms={f[len("terms."):]: values.pop(f) for f in list(values) if f.startswith("terms.")}, **values)
     return g, scales
 

@@ -68,7 +68,7 @@ import math
 import numpy as np
 import warp as wp
 
-from dgn_warp.grasps import GraspSet
+from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY, DIRECTION_TOUCHING, GraspSet
 from dgn_warp.hands import HandModel
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, wxyz_to_matrix
 from dgn_warp.validation_scene import SceneParams, build_model, hand_surface_samples, presqueeze_targets_batched
@@ -222,6 +222,7 @@ def validate_grasps(hand: HandModel, obj, grasps: GraspSet, *, config: Validatio
         getattr(out, name)[sel] = False
     for name in ("object_displacement", "object_rotation", "max_penetration"):
         getattr(out, name)[sel] = np.nan
+    out.direction_outcome[sel] = DIRECTION_NOT_RUN
 
     pos = np.asarray(grasps.root_position, dtype=np.float64)
     quat = np.asarray(grasps.root_orientation, dtype=np.float64)
@@ -263,12 +264,12 @@ def validate_grasps(hand: HandModel, obj, grasps: GraspSet, *, config: Validatio
             g = todo[sub]
             out.object_displacement[g] = res.displacement.max(1)
             out.object_rotation[g] = res.rotation.max(1)
-            touching = (res.distance <= config.touch_distance).all(1)
-            steady = ((res.displacement < config.max_displacement)
-                      & (res.rotation < config.max_rotation_deg)).all(1)
+            touching_dir = res.distance <= config.touch_distance  # (G, 6)
+            steady_dir = (res.displacement < config.max_displacement) & (res.rotation < config.max_rotation_deg)
+            out.direction_outcome[g] = (DIRECTION_TOUCHING * touching_dir + DIRECTION_STEADY * steady_dir)
             ok_pen = ~(pen[sub] > config.max_penetration)
-            out.sim_success[g] = touching & ok_pen
-            out.sim_success_strict[g] = steady & ok_pen
+            out.sim_success[g] = touching_dir.all(1) & ok_pen
+            out.sim_success_strict[g] = steady_dir.all(1) & ok_pen
             bar.update(len(sub))
     finally:
         bar.close()

@@ -14,7 +14,7 @@ import numpy as np
 from dgn_warp.errors import InputError
 from dgn_warp.grasps import GraspSet
 
-from .writer import GRASP_ARRAYS, tf_reason
+from .writer import FLAT_TYPES, GRASP_ARRAYS, OPTIONAL_ARRAYS, tf_reason
 
 
 def open_stage(path: str):
@@ -68,6 +68,8 @@ def _grasps(prim, problems: list[str]) -> GraspSet | None:
     j = None if names is None else len(names)
     values = {}
     for name, field, type_name, dtype, width in GRASP_ARRAYS:
+        if name in OPTIONAL_ARRAYS and not prim.GetAttribute(name):
+            continue  # written before this array existed: the GraspSet default (not recorded) stands in
         a = rp if name == "dgn:rootPosition" else _array(prim, name, type_name, problems)
         if a is None or n is None:
             continue
@@ -78,6 +80,11 @@ def _grasps(prim, problems: list[str]) -> GraspSet | None:
                 problems.append(f"/World/Grasps.{name} has {a.size} values, expected {n} grasps x {j} joints")
                 continue
             a = a.reshape(n, j)
+        elif width > 0 and type_name in FLAT_TYPES:
+            if a.size != n * width:
+                problems.append(f"/World/Grasps.{name} has {a.size} values, expected {n} grasps x {width}")
+                continue
+            a = a.reshape(n, width)
         else:
             if len(a) != n:
                 problems.append(f"/World/Grasps.{name} has {len(a)} entries, expected {n} (one per grasp)")
@@ -87,6 +94,9 @@ def _grasps(prim, problems: list[str]) -> GraspSet | None:
         if field == "root_orientation":
             a = a[:, [3, 0, 1, 2]]  # Gf.Quatf memory order (x, y, z, w) -> real first
         values[field] = np.ascontiguousarray(a, dtype=dtype)
+    if "direction_outcome" in values and not np.all((values["direction_outcome"] >= -1)
+                                                    & (values["direction_outcome"] <= 3)):
+        problems.append("/World/Grasps dgn:directionOutcome holds values other than -1 (not run) and 0-3 (bits)")
     for field in ("root_position", "root_orientation", "joint_positions"):
         if field in values and not np.all(np.isfinite(values[field])):
             problems.append(f"/World/Grasps {field} holds NaN or inf")

@@ -18,7 +18,8 @@ from dgn_warp.io_utils import atomic_path
 FORMAT_VERSION = 1
 
 # Per-grasp arrays on /World/Grasps: (USD attribute, GraspSet field or "terms.<name>", USD type, numpy dtype,
-# values per grasp (0 = one scalar, -1 = J joints)). Reader, writer and checker all walk this one table.
+# values per grasp (0 = one scalar, -1 = J joints, k > 0: k values; flat scalar types hold them row-major)).
+# Reader, writer and checker all walk this one table.
 GRASP_ARRAYS = (
     ("dgn:rootPosition", "root_position", "point3f[]", np.float32, 3),
     ("dgn:rootOrientation", "root_orientation", "quatf[]", np.float32, 4),
@@ -33,12 +34,18 @@ GRASP_ARRAYS = (
     ("dgn:maxPenetration", "max_penetration", "float[]", np.float32, 0),
     ("dgn:q1", "q1", "float[]", np.float32, 0),
     ("dgn:contactDistanceMax", "contact_distance_max", "float[]", np.float32, 0),
+    ("dgn:directionOutcome", "direction_outcome", "int[]", np.int8, 6),
 )
+
+# Attributes a reader accepts as absent (stages written before they existed); the GraspSet default stands in.
+OPTIONAL_ARRAYS = frozenset({"dgn:directionOutcome"})
+# USD array types stored flat (one scalar per value): k values per grasp are k consecutive entries.
+FLAT_TYPES = frozenset({"float[]", "int[]", "bool[]"})
 
 # What validation/evaluation computes; write_validation rewrites exactly these. contact_distance_max is left alone:
 # synthesis computes it, and a GraspSet rebuilt for validation may not carry it.
 VALIDATION_FIELDS = ("sim_success", "sim_success_strict", "object_displacement", "object_rotation",
-                     "max_penetration", "q1")
+                     "max_penetration", "q1", "direction_outcome")
 
 OBJECT_COLOR = (0.62, 0.70, 0.80)  # light steel blue
 HAND_COLOR = (0.93, 0.76, 0.62)  # skin tone, so hand and object separate at a glance
@@ -92,15 +99,18 @@ def author_grasp_arrays(prim, grasps: GraspSet, fields=None) -> None:
     """Set the /World/Grasps arrays named by GraspSet field (all by default) on a Usd prim."""
     from pxr import Sdf, Vt
 
-    vt = {"point3f[]": Vt.Vec3fArray, "quatf[]": Vt.QuatfArray, "float[]": Vt.FloatArray, "bool[]": Vt.BoolArray}
-    for name, field, type_name, dtype, _ in GRASP_ARRAYS:
+    vt = {"point3f[]": Vt.Vec3fArray, "quatf[]": Vt.QuatfArray, "float[]": Vt.FloatArray, "bool[]": Vt.BoolArray,
+          "int[]": Vt.IntArray}
+    for name, field, type_name, dtype, width in GRASP_ARRAYS:
         if fields is not None and field not in fields:
             continue
         a = np.ascontiguousarray(get_field(grasps, field), dtype=dtype)
         if field == "root_orientation":
             a = np.ascontiguousarray(a[:, [1, 2, 3, 0]])  # Gf.Quatf memory order is (x, y, z, w)
-        elif field == "joint_positions":
-            a = a.reshape(-1)  # row-major: grasp i's joints are [i*J, (i+1)*J)
+        elif width != 0 and type_name in FLAT_TYPES:
+            a = a.reshape(-1)  # row-major: grasp i's values are [i*k, (i+1)*k)
+        if type_name == "int[]":
+            a = np.ascontiguousarray(a, dtype=np.int32)
         attr = prim.CreateAttribute(name, Sdf.ValueTypeNames.Find(type_name), custom=True)
         attr.Set(vt[type_name].FromNumpy(a) if len(a) else vt[type_name]())
 
@@ -295,8 +305,10 @@ def write_validation(path: str, grasps: GraspSet) -> None:
     n = len(rp) if rp is not None else 0
     if n != len(grasps):
         raise InputError(path, f"stage holds {n} grasps but the validation results are for {len(grasps)}")
+    widths = {field: width for _, field, _, _, width in GRASP_ARRAYS}
     for field in VALIDATION_FIELDS:
-        if np.asarray(getattr(grasps, field)).shape != (n,):
-            raise ValueError(f"grasps.{field} has shape {np.shape(getattr(grasps, field))}, expected ({n},)")
+        shape = (n,) if widths[field] == 0 else (n, widths[field])
+        if np.asarray(getattr(grasps, field)).shape != shape:
+            raise ValueError(f"grasps.{field} has shape {np.shape(getattr(grasps, field))}, expected {shape}")
     author_grasp_arrays(gp, grasps, VALIDATION_FIELDS)
     export_layer(stage.GetRootLayer(), os.path.abspath(path), fmt, mode=os.stat(path).st_mode & 0o7777)

@@ -31,6 +31,13 @@ def test_validate_writes_results_into_the_stage(small_stage, capsys):
                                                 & (g.object_rotation[sim] < 15.0)
                                                 & (g.max_penetration[sim] <= 0.001)))
     assert not np.any(g.sim_success_strict[~sim])
+    # the per-direction record agrees with the summary flags: strict holds exactly when every direction is steady
+    from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY
+
+    assert np.all((g.direction_outcome[sim] != DIRECTION_NOT_RUN).all(1))
+    assert np.all((g.direction_outcome[~sim] == DIRECTION_NOT_RUN).all(1))
+    steady = ((g.direction_outcome & DIRECTION_STEADY) != 0).all(1)
+    np.testing.assert_array_equal(g.sim_success_strict[sim], steady[sim] & (g.max_penetration[sim] <= 0.001))
 
 
 def test_eval_prints_the_table_and_writes_a_sheet(small_stage, capsys, tmp_path):
@@ -38,6 +45,12 @@ def test_eval_prints_the_table_and_writes_a_sheet(small_stage, capsys, tmp_path)
     assert main(["eval", str(small_stage), "--sheet", str(sheet)]) == 0
     text = capsys.readouterr().out
     assert "filter %" in text and "strict %" in text and "Q1" in text and "validated" in text
+    from dgn_warp.metrics import failure_breakdown, format_breakdown
+    from dgn_warp.stages import read_grasp_stage
+
+    # the breakdown of why grasps fail, as the library computes it from the stage
+    assert format_breakdown(failure_breakdown(read_grasp_stage(str(small_stage))[0])) in text
+    assert "failed the filter:" in text
     from PIL import Image
 
     img = np.asarray(Image.open(sheet).convert("RGB")).astype(float)
