@@ -1,7 +1,7 @@
 """The ``dgn-warp`` command line.
 
     dgn-warp synth [--object mug|PATH] [--hand shadow|SPEC.json] [--num N] [--steps K] [--out FILE.usda] [--validate]
-    dgn-warp validate STAGE [--device cpu|cuda] [--all]
+    dgn-warp validate STAGE [--device cpu|cuda] [--all] [--protocol dexgraspnet|strict|dexgraspbench]
     dgn-warp eval STAGE [--sheet FILE.png]
     dgn-warp convert IN OUT        (stage <-> DexGraspNet .npy)
     dgn-warp dataset MESH_OR_DIR... --out DIR [--scales ...] [--grasps N] [--workers N|auto] [--ray ADDRESS]
@@ -28,6 +28,7 @@ from dgn_warp.errors import InputError
 DEFAULT_OBJECT = "mug"
 DEFAULT_NUM = 64
 DEFAULT_STEPS = 6000
+PROTOCOLS = ("dexgraspnet", "strict", "dexgraspbench")  # dgn_warp.validation.ValidationProtocol values
 
 
 class _Parser(argparse.ArgumentParser):
@@ -95,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write all grasps (flagged) or only those that pass the filter (default: %(default)s)")
     s.add_argument("--validate", action="store_true",
                    help="also validate the filter-passing grasps in Newton and store the results in the stage")
+    s.add_argument("--protocol", choices=PROTOCOLS, default=None,
+                   help="with --validate: the validation protocol, as for dgn-warp validate (default: dexgraspnet)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="simulate a stage's grasps in Newton and write the results into it")
@@ -105,6 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="validate every grasp (default: those that passed the filter, and those whose filter was "
                         "never evaluated, e.g. imported from a .npy)")
     v.add_argument("--mu", type=_positive_float, default=1.0, help="friction coefficient for Q1 (default: %(default)s)")
+    v.add_argument("--protocol", choices=PROTOCOLS, default="dexgraspnet",
+                   help="dexgraspnet: the reference's test, success = the object still touches the hand; strict: the "
+                        "same simulation, success = it moved < 2 cm and turned < 15 deg; dexgraspbench: "
+                        "DexGraspBench/BODex's test (100 g, friction 0.6, pregrasp -> grasp -> squeeze, 2 s under 1 N "
+                        "per direction), success = < 5 cm and < 15 deg. Both criteria are stored either way "
+                        "(default: %(default)s)")
     v.add_argument("--quiet", action="store_true", help="no progress bar")
 
     e = sub.add_parser("eval", help="print a stage's quality table and write a contact sheet of its best grasps")
@@ -266,6 +275,8 @@ def cmd_synth(a) -> int:
     from dgn_warp.warmup import compile_kernels, kernels_cached
 
     t_start = time.perf_counter()
+    if a.protocol is not None and not a.validate:
+        raise InputError("--protocol", "chooses the validation protocol, so it needs --validate")
     out = _check_out(a.out or _default_out(a.object))
     device = resolve_device(a.device)
     hand = load_hand(a.hand)
@@ -282,19 +293,21 @@ def cmd_synth(a) -> int:
     g = result.grasps
     passed = g.passed_filter
     n_pass = int(passed.sum())
-    validation_rows = []
+    validation_rows, vconfig = [], None
     t_validate = 0.0
     if a.validate:
         t = time.perf_counter()
+        vconfig = _protocol_config(a.protocol or "dexgraspnet")
         if n_pass:
-            g = _validate_and_score(hand, obj, g, passed, device, progress=not a.quiet)
+            g = _validate_and_score(hand, obj, g, passed, device, progress=not a.quiet, config=vconfig)
         t_validate = time.perf_counter() - t
-        validation_rows = _validation_rows(g, passed, "passed the filter", t_validate)
+        validation_rows = _validation_rows(g, passed, "passed the filter", t_validate, vconfig)
     if a.keep == "passed" and n_pass == 0:
         _warn(f"no grasp passed the filter, so {out} holds no grasps (--keep all writes them all, flagged)")
     t = time.perf_counter()
     path = write_grasp_stage(out, g, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
-                             object_scale=obj.scale, object_source=obj.source, keep=a.keep)
+                             object_scale=obj.scale, object_source=obj.source, keep=a.keep,
+                             validation_protocol=vconfig.protocol.value if a.validate and n_pass else None)
     t_write = time.perf_counter() - t
     t_total = time.perf_counter() - t_start
     sel = passed if n_pass else np.ones(len(g), bool)
@@ -321,18 +334,35 @@ def cmd_synth(a) -> int:
     return 0
 
 
-def _validation_rows(g, mask, selected_as: str, seconds: float) -> list[tuple[str, str]]:
-    """Summary rows of a validation of the grasps in ``mask``: how many were simulated, how many skipped and why,
-    and the success counts over the simulated ones (eval's "validated" row counts the same grasps)."""
+def _protocol_note(name: str | None) -> str:
+    """What eval's "sim %" and "strict %" columns mean for a stage validated under protocol ``name``."""
+    if name is None:
+        return "not recorded (validated before the protocol was stored)"
+    if name not in PROTOCOLS:
+        return f"{name} (unknown to this version)"
+    c = _protocol_config(name)
+    field = "sim %" if c.protocol.success_field == "sim_success" else "strict %"
+    return (f"{name}: its success is the {field} column (strict: < {100 * c.max_displacement:g} cm and "
+            f"< {c.max_rotation_deg:g} deg in all 6 directions)")
+
+
+def _protocol_config(name: str):
+    from dgn_warp.validation import protocol_config
+
+    return protocol_config(name)
+
+
+def _validation_rows(g, mask, selected_as: str, seconds: float, config) -> list[tuple[str, str]]:
+    """Summary rows of a validation of the grasps in ``mask`` under ``config`` (a ValidationConfig): how many were
+    simulated, how many skipped and why, and the success counts over the simulated ones (eval's "validated" row
+    counts the same grasps); the protocol's own success first."""
     import numpy as np
 
-    from dgn_warp.validation import ValidationConfig
-
-    limit_mm = 1000 * ValidationConfig().max_penetration
+    limit_mm = 1000 * config.max_penetration
     n = int(mask.sum())
     simulated = mask & np.isfinite(g.object_displacement)
     n_sim = int(simulated.sum())
-    penetrating = mask & ~simulated & (g.max_penetration > ValidationConfig().max_penetration)
+    penetrating = mask & ~simulated & (g.max_penetration > config.max_penetration)
     unusable = mask & ~simulated & ~penetrating
     skipped = []
     if penetrating.any():
@@ -347,27 +377,34 @@ def _validation_rows(g, mask, selected_as: str, seconds: float) -> list[tuple[st
         k = int((flags & simulated).sum())
         return f"{k} of {n_sim} simulated ({100.0 * k / n_sim:.1f}%)" if n_sim else "-"
 
+    proto = config.protocol
+    moved = f"< {100 * config.max_displacement:g} cm and < {config.max_rotation_deg:g} deg"
+    success = "object still touches the hand" if proto.success_field == "sim_success" else moved
     return [
         ("validated", f"{n_sim} of {n} simulated ({selected_as}){skip_text}"),
+        ("protocol", f"{proto.value} (success: {success}, in all 6 directions)"),
+        ("success", rate(getattr(g, proto.success_field))),
         ("paper criterion", rate(g.sim_success)),
-        ("strict criterion", rate(g.sim_success_strict)),
+        ("strict criterion", rate(g.sim_success_strict) + ("" if proto.value == "dexgraspbench" else f" ({moved})")),
         ("time: validate", _seconds_per_grasp(seconds, n_sim, "simulated grasp")),
     ]
 
 
-def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
-    """Newton validation and Q1 for the grasps in ``mask``; returns the updated GraspSet."""
+def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0, config=None):
+    """Newton validation (``config``: a ValidationConfig, default the reference's) and Q1 for the grasps in
+    ``mask``; returns the updated GraspSet."""
     import numpy as np
 
     from dgn_warp.contacts import grasp_q1
     from dgn_warp.validation import ValidationConfig, ValidationSolver, resolve_solver, validate_grasps
     from dgn_warp.warmup import packages_cached
 
-    kind, _ = resolve_solver(ValidationConfig(), device, int(np.sum(mask)))
+    config = ValidationConfig() if config is None else config
+    kind, _ = resolve_solver(config, device, int(np.sum(mask)))
     packages = ("newton", "mujoco_warp") if kind is ValidationSolver.MUJOCO_WARP else ("newton",)
     if not packages_cached(packages):
         _notice("compiling Newton's kernels, first run only (up to a minute)")
-    out = validate_grasps(hand, obj, grasps, device=device, progress=progress, mask=mask)
+    out = validate_grasps(hand, obj, grasps, config=config, device=device, progress=progress, mask=mask)
     idx = np.flatnonzero(mask)
     if len(idx):
         out.q1[idx] = grasp_q1(hand, out.subset(idx), obj.trimesh, mu=mu)
@@ -384,7 +421,7 @@ def _check_stage_input(stage: str) -> None:
     stage_format(stage)
 
 
-def _stage_inputs(stage: str, hand_arg: str | None):
+def _stage_inputs(stage: str, hand_arg: str | None, with_info: bool = False):
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import object_from_arrays
     from dgn_warp.stages import read_grasp_stage
@@ -396,7 +433,7 @@ def _stage_inputs(stage: str, hand_arg: str | None):
         raise InputError(stage, f"its joint names do not match hand '{hand.name}' (pass --hand)")
     obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
                              source=info["object_source"])
-    return grasps, hand, obj
+    return (grasps, hand, obj, info) if with_info else (grasps, hand, obj)
 
 
 def _filter_unevaluated(grasps):
@@ -436,10 +473,11 @@ def cmd_validate(a) -> int:
                   "(--all validates every grasp)")
             return 0
     t = time.perf_counter()
-    out = _validate_and_score(hand, obj, grasps, mask, device, progress=not a.quiet, mu=a.mu)
+    config = _protocol_config(a.protocol)
+    out = _validate_and_score(hand, obj, grasps, mask, device, progress=not a.quiet, mu=a.mu, config=config)
     dt = time.perf_counter() - t
-    write_validation(a.stage, out)
-    print(_fmt_table([*_validation_rows(out, mask, selected_as, dt), ("stage", a.stage)]))
+    write_validation(a.stage, out, protocol=config.protocol.value)
+    print(_fmt_table([*_validation_rows(out, mask, selected_as, dt, config), ("stage", a.stage)]))
     return 0
 
 
@@ -456,12 +494,14 @@ def cmd_eval(a) -> int:
     if not sheet.lower().endswith(".png"):
         raise InputError(sheet, "the contact sheet must be a .png file")
     check_writable(sheet)
-    grasps, hand, obj = _stage_inputs(a.stage, a.hand)
+    grasps, hand, obj, info = _stage_inputs(a.stage, a.hand, with_info=True)
     # Q1 where validation has not stored it, for the grasps the table reports on (passed or validated)
     want = np.flatnonzero((grasps.passed_filter | np.isfinite(grasps.object_displacement)) & ~np.isfinite(grasps.q1))
     if len(want):
         grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=a.mu)
     print(format_table(quality_table(grasps, hand)))
+    if np.isfinite(grasps.object_displacement).any():
+        print(f"validation protocol: {_protocol_note(info['validation_protocol'])}")
     print(format_breakdown(failure_breakdown(grasps)))
     if len(grasps) == 0:
         _warn(f"{a.stage} holds no grasps, so no contact sheet was written")

@@ -31,6 +31,14 @@ Protocol, per grasp (see ``../shared/docs/method.md``):
    phase included). Both also require penetration ``<= max_penetration``. The worst of the 6 displacements [m] and
    rotations [deg] are recorded.
 
+Protocols (:class:`ValidationProtocol`). The above is ``DEXGRASPNET`` (success = ``sim_success``) and ``STRICT``
+(the same run, success = ``sim_success_strict``). ``DEXGRASPBENCH`` (:func:`dexgraspbench_config`) runs the same
+runner with that benchmark's physics and closing sequence: the simulation starts at a pregrasp (``pregrasp_distance``),
+the targets ramp pregrasp -> grasp over ``pregrasp_steps`` and grasp -> squeeze over ``squeeze_steps``, the object's
+mass is fixed (``object_mass``) and contacts get torsional friction (``torsional_friction``); its success is
+``sim_success_strict`` under its thresholds (5 cm / 15°). Every protocol fills ``direction_outcome``: per grasp
+and direction, whether the object still touched the hand and whether it stayed within the thresholds.
+
 Solvers (:class:`ValidationSolver`). ``MUJOCO_CPU`` runs MuJoCo's C library through Newton's ``SolverMuJoCo``
 (``use_mujoco_cpu=True``), one world at a time. ``MUJOCO_WARP`` (mujoco_warp) and ``XPBD`` put many worlds in one
 model and step them all per launch. Measured on the 2-core development CPU (1 grasp = 6 worlds x 110 steps x 2
@@ -88,6 +96,27 @@ class ValidationSolver(enum.Enum):
     XPBD = "xpbd"  # Newton's XPBD with Newton's collision pipeline, many worlds per launch
 
 
+class ValidationProtocol(enum.Enum):
+    """Which validation protocol a run follows, and so which criterion is its reported success.
+
+    ``DEXGRASPNET`` and ``STRICT`` are one simulation (the reference's physics, :class:`ValidationConfig`'s
+    defaults), which computes both criteria at once: ``DEXGRASPNET`` reports ``sim_success`` (the object still
+    touches the hand in all 6 directions), ``STRICT`` reports ``sim_success_strict`` (it moved < 2 cm and turned
+    < 15° in all 6). ``DEXGRASPBENCH`` is other physics (:func:`dexgraspbench_config`) and reports
+    ``sim_success_strict`` computed with its thresholds (5 cm / 15°, measured from before closing). Both fields are
+    always filled and written; ``success_field`` names the one the protocol reports.
+    """
+
+    DEXGRASPNET = "dexgraspnet"
+    STRICT = "strict"
+    DEXGRASPBENCH = "dexgraspbench"
+
+    @property
+    def success_field(self) -> str:
+        """The GraspSet field that holds this protocol's success."""
+        return "sim_success" if self is ValidationProtocol.DEXGRASPNET else "sim_success_strict"
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ValidationConfig:
     """Validation settings. Defaults follow the reference protocol (see the module docstring).
@@ -129,6 +158,13 @@ class ValidationConfig:
     mujoco_ls_iterations: int = 50  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
     xpbd_iterations: int = 8  # XPBD iterations per substep
     cuda_graph: bool = True  # CUDA: capture the whole simulation loop once and replay it for every batch of worlds
+    # -- protocol (see ValidationProtocol and dexgraspbench_config)
+    protocol: ValidationProtocol = ValidationProtocol.DEXGRASPNET  # which criterion is the reported success
+    object_mass: float | None = None  # [kg] object mass regardless of its size (None: from density)
+    torsional_friction: float = 0.0  # [m] torsional friction coefficient; > 0: MuJoCo condim 4 contacts
+    pregrasp_distance: float = 0.0  # [m] start opened: contacting links backed off this far (0: start at the grasp)
+    pregrasp_steps: int = 0  # steps of the pregrasp -> grasp target ramp, at the start of the settle phase
+    squeeze_steps: int | None = None  # steps of the grasp -> squeeze ramp after it (None: settle_steps // 2, >= 1)
 
     def __post_init__(self):
         if isinstance(self.settle_steps, bool) or int(self.settle_steps) != self.settle_steps or self.settle_steps < 0:
@@ -150,6 +186,27 @@ class ValidationConfig:
                 raise ValueError(f"ValidationConfig.{name} must be non-negative, got {v!r}")
         if not isinstance(self.solver, ValidationSolver):
             object.__setattr__(self, "solver", ValidationSolver(self.solver))
+        if not isinstance(self.protocol, ValidationProtocol):
+            object.__setattr__(self, "protocol", ValidationProtocol(self.protocol))
+        if self.object_mass is not None and not (math.isfinite(self.object_mass) and self.object_mass > 0):
+            raise ValueError(f"ValidationConfig.object_mass must be positive or None, got {self.object_mass!r}")
+        for name in ("torsional_friction", "pregrasp_distance"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ValidationConfig.{name} must be non-negative, got {v!r}")
+        if isinstance(self.pregrasp_steps, bool) or int(self.pregrasp_steps) != self.pregrasp_steps \
+                or self.pregrasp_steps < 0:
+            raise ValueError(f"ValidationConfig.pregrasp_steps must be a non-negative integer, got {self.pregrasp_steps!r}")
+        if self.squeeze_steps is not None and (isinstance(self.squeeze_steps, bool)
+                                               or int(self.squeeze_steps) != self.squeeze_steps
+                                               or self.squeeze_steps < 1):
+            raise ValueError(f"ValidationConfig.squeeze_steps must be a positive integer or None, "
+                             f"got {self.squeeze_steps!r}")
+        if self.pregrasp_steps + (self.squeeze_steps or 0) > self.settle_steps:
+            raise ValueError("ValidationConfig: pregrasp_steps + squeeze_steps must fit in settle_steps, got "
+                             f"{self.pregrasp_steps} + {self.squeeze_steps} > {self.settle_steps}")
+        if self.pregrasp_distance > 0 and self.pregrasp_steps == 0:
+            raise ValueError("ValidationConfig.pregrasp_distance > 0 needs pregrasp_steps > 0 (the hand must close)")
         if self.worlds_per_batch is not None and (int(self.worlds_per_batch) != self.worlds_per_batch
                                                   or self.worlds_per_batch < 1):
             raise ValueError(f"ValidationConfig.worlds_per_batch must be a positive integer or None, "
@@ -162,7 +219,68 @@ class ValidationConfig:
         return SceneParams(kp=self.kp, kd=self.kd, armature=self.armature, effort_limit=self.effort_limit,
                            hand_density=self.hand_density, min_link_mass=0.01, object_density=self.density,
                            friction=self.friction, contact_gap=self.contact_gap, contact_ke=(kd / 2.0) ** 2,
-                           contact_kd=kd)
+                           contact_kd=kd, object_mass=self.object_mass, torsional_friction=self.torsional_friction)
+
+
+def dexgraspbench_config(**overrides) -> ValidationConfig:
+    """The DexGraspBench / BODex force-closure test (Chen et al., BODex, ICRA 2025) as a :class:`ValidationConfig`.
+
+    Values read from the benchmark's published code, repository ``JYChen18/DexGraspBench`` (commit 1e7a5a6):
+
+    - ``config/task/eval.yaml``: ``obj_mass: 0.1`` kg -> ``object_mass`` = 0.1 (the density is set so that every
+      object weighs 100 g, whatever its size); ``miu_coef: [0.6, 0.02]`` -> ``friction`` = 0.6 (tangential) and
+      ``torsional_friction`` = 0.02; ``simulation_metrics``: ``trans_thre: 0.05`` m -> ``max_displacement``,
+      ``angle_thre: 15`` deg -> ``max_rotation_deg``, ``max_pene: 0.01`` m -> ``max_penetration`` (grasps that
+      penetrate more are failures, not simulated).
+    - ``src/task/eval_func/fc_mocap.py``: six external forces on the object along -x, +x, -y, +y, -z, +z (we run
+      the same six, in our order), each of magnitude ``10 * obj_mass`` N -> ``gravity`` = 10 m/s² (our weight force
+      is ``gravity * mass``); per direction the hand is reset to the pregrasp, its targets interpolated pregrasp ->
+      grasp, then grasp -> squeeze (10 target updates of 10 steps each, 0.4 s per stage), then the force is applied
+      and the hand held for 10 x 50 steps = 2 s. Success: displacement < 5 cm and rotation < 15° of the object pose
+      recorded before closing, in every direction.
+    - ``src/util/hand_util.py``: ``timestep = 0.004`` s -> ``dt`` = 0.02 s with ``substeps`` = 5; integrator
+      implicitfast, gravity disabled (as ours), elliptic cone (``mujoco_cone``), ``impratio = 10``
+      (``mujoco_impratio``), ``condim = 4`` on every geom (what ``torsional_friction`` > 0 sets). Hand geoms get
+      ``solref = [0.005, 1]``, object geoms keep MuJoCo's default 0.02 s; MuJoCo averages the two for a contact
+      (equal ``solmix``), so ``contact_time_constant`` = 0.0125 s.
+
+    So: 2 s hold = ``steps`` 100 of 0.02 s; closing = ``pregrasp_steps`` 20 + ``squeeze_steps`` 20 (0.4 s each;
+    our targets move every 0.02 s step instead of their 10 updates per stage); ``settle_steps`` = 40.
+
+    Chosen here, where the benchmark's value does not carry over (say so when comparing numbers):
+
+    - The pregrasp and squeeze poses come with BODex's grasps; ours are made from the grasp: the links within
+      ``contact_threshold`` of the object are backed off ``pregrasp_distance`` = 5 mm along the surface normal for
+      the pregrasp (one least-squares joint step, as the pre-squeeze), and pushed ``squeeze_depth`` = 1 mm in
+      for the squeeze (our pre-squeeze).
+    - The hand is our model with our PD drives (``kp``, ``kd``, ``effort_limit``), not MuJoCo Menagerie's
+      actuators (the benchmark's README notes its hand kp was raised from 1 to 5 for its main branch).
+    - ``noslip_iterations = 2`` and the hand's ``solimp = [0.5, 0.99, 0.0001]`` are not set: Newton's
+      ``SolverMuJoCo`` does not take them here.
+    - The benchmark checks the pose every 0.2 s of the hold and stops at the first failure; we measure once at
+      the end (a grasp whose object passes 5 cm and comes back would pass here and fail there). We measure the
+      centre of mass, the benchmark the object frame's origin (our objects are centred, so these nearly agree).
+    - The penetration gate is our depth query at the grasp pose (the benchmark: MuJoCo contact distance at the
+      pregrasp).
+
+    ``overrides`` replace any field (e.g. ``solver``).
+    """
+    values = dict(protocol=ValidationProtocol.DEXGRASPBENCH, object_mass=0.1, friction=0.6, torsional_friction=0.02,
+                  max_displacement=0.05, max_rotation_deg=15.0, max_penetration=0.01, gravity=10.0, dt=0.02,
+                  substeps=5, steps=100, settle_steps=40, pregrasp_steps=20, squeeze_steps=20,
+                  pregrasp_distance=0.005, squeeze_depth=0.001, contact_time_constant=0.0125,
+                  mujoco_cone="elliptic", mujoco_impratio=10.0)
+    values.update(overrides)
+    return ValidationConfig(**values)
+
+
+def protocol_config(protocol: ValidationProtocol | str, **overrides) -> ValidationConfig:
+    """The :class:`ValidationConfig` of a protocol: the defaults for ``dexgraspnet`` and ``strict`` (one
+    simulation, two criteria), :func:`dexgraspbench_config` for ``dexgraspbench``."""
+    protocol = ValidationProtocol(protocol)
+    if protocol is ValidationProtocol.DEXGRASPBENCH:
+        return dexgraspbench_config(**overrides)
+    return ValidationConfig(protocol=protocol, **overrides)
 
 
 def resolve_solver(config: ValidationConfig, device, num_grasps: int) -> tuple[ValidationSolver, int]:
@@ -360,6 +478,7 @@ class _Runner:
         self.force = wp.zeros(W, dtype=wp.vec3, device=device)
         self.target_start = wp.zeros(model.joint_coord_count, dtype=float, device=device)
         self.target_end = wp.zeros(model.joint_coord_count, dtype=float, device=device)
+        self.target_pre = wp.zeros(model.joint_coord_count, dtype=float, device=device)
         self.initial_q = wp.zeros(W, dtype=wp.transform, device=device)
         self.displacement = wp.zeros(W, dtype=float, device=device)
         self.rotation = wp.zeros(W, dtype=float, device=device)
@@ -375,8 +494,9 @@ class _Runner:
 
     # -- per-grasp host work
 
-    def presqueeze(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """(G, J) PD targets (see the module docstring, step 2)."""
+    def presqueeze(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray):
+        """(G, J) squeeze PD targets (see the module docstring, step 2), and the (G, J) pregrasp joints where
+        ``pregrasp_distance`` > 0 (else None)."""
         from dgn_warp.kernels.object_sdf import object_sdf_points
 
         hand, G, P = self.hand, len(joints), len(self.s_link)
@@ -399,12 +519,17 @@ class _Runner:
         touching = dist[ar[:, None], closest] <= self.config.contact_threshold
         points = self.s_point[closest]  # (G, C, 3) link frame
         normals = np.einsum("gji,gcj->gci", R_root, nrm[ar[:, None], closest])  # object frame -> palm frame
-        return presqueeze_targets_batched(hand, joints, touching, links, points, normals, self.config.squeeze_depth)
+        squeeze = presqueeze_targets_batched(hand, joints, touching, links, points, normals, self.config.squeeze_depth)
+        if self.config.pregrasp_distance <= 0:
+            return squeeze, None
+        # the pregrasp: the same contacting links, backed off along the normal (a negative squeeze)
+        return squeeze, presqueeze_targets_batched(hand, joints, touching, links, points, normals,
+                                                   -self.config.pregrasp_distance)
 
     def run(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray) -> RunResult:
         """Simulate G grasps (palm rotation (G, 3, 3) and position (G, 3) in the object frame, joints (G, J))."""
         G = len(joints)
-        targets = self.presqueeze(R_root, t_root, joints)
+        targets, pregrasp = self.presqueeze(R_root, t_root, joints)
         # world layout: the object at the inverse root pose, gravity in the palm frame
         R_obj = np.transpose(R_root, (0, 2, 1))
         p_obj = -np.einsum("gij,gj->gi", R_obj, t_root)
@@ -419,7 +544,8 @@ class _Runner:
             pad = np.full(W - n, s + n - 1)  # pad: repeat the last world, ignore it
             sel = np.concatenate([np.arange(s, s + n), pad])
             gi, di = gi_all[sel], di_all[sel]
-            res = self._simulate(p_obj[gi], quat_obj[gi], joints[gi], targets[gi], grav[gi, di])
+            res = self._simulate(p_obj[gi], quat_obj[gi], joints[gi], targets[gi], grav[gi, di],
+                                 None if pregrasp is None else pregrasp[gi])
             for k in range(3):
                 flat[k, s:s + n] = res[k][:n]
         disp, rot, dist = (f.reshape(G, 6) for f in flat)
@@ -427,13 +553,17 @@ class _Runner:
 
     # -- the simulation of one batch of worlds
 
-    def _simulate(self, p_obj, quat_obj, joints, targets, gravity):
+    def _simulate(self, p_obj, quat_obj, joints, targets, gravity, pregrasp=None):
         import newton
 
         lay, cfg, model, W = self.layout, self.config, self.model, self.world_count
         mass = lay.object_mass
         q = self.q_template.copy()
         q[:, lay.hand_joint_coord] = np.clip(joints, self.hand.joint_lower, self.hand.joint_upper)
+        if pregrasp is not None:  # start opened; the targets close pregrasp -> grasp -> squeeze
+            tq_pre = self.target_template.copy()
+            tq_pre[:, lay.hand_joint_coord] = np.clip(pregrasp, self.hand.joint_lower, self.hand.joint_upper)
+            self.target_pre.assign(tq_pre.reshape(-1).astype(np.float32))
         q[:, lay.object_coord:lay.object_coord + 3] = p_obj
         q[:, lay.object_coord + 3:lay.object_coord + 7] = quat_obj
         tq = self.target_template.copy()
@@ -442,6 +572,10 @@ class _Runner:
         tq0[:, lay.hand_joint_coord] = q[:, lay.hand_joint_coord]
         self.target_start.assign(tq0.reshape(-1).astype(np.float32))
         self.target_end.assign(tq.reshape(-1).astype(np.float32))
+        if pregrasp is not None:
+            q[:, lay.hand_joint_coord] = tq_pre[:, lay.hand_joint_coord]
+        else:  # no pregrasp: a pregrasp ramp (if any) holds the grasp
+            self.target_pre.assign(tq0.reshape(-1).astype(np.float32))
         s0, s1 = self.state_0, self.state_1
         s0.joint_q.assign(q.reshape(-1).astype(np.float32))
         s0.joint_qd.zero_()
@@ -490,10 +624,22 @@ class _Runner:
         settle = cfg.settle_steps
         ramp = max(settle // 2, 1)
         s0, s1 = self.state_0, self.state_1
+        staged = cfg.pregrasp_steps > 0 or cfg.squeeze_steps is not None
+        pre = cfg.pregrasp_steps
+        squeeze = cfg.squeeze_steps if cfg.squeeze_steps is not None else ramp
         for step in range(settle + cfg.steps):
-            if step <= ramp:  # close the hand: targets from the grasp's joints to the pre-squeeze
+            if not staged:
+                if step <= ramp:  # close the hand: targets from the grasp's joints to the pre-squeeze
+                    wp.launch(k.lerp_targets, dim=len(self.target_start),
+                              inputs=[self.target_start, self.target_end, min((step + 1) / ramp, 1.0)],
+                              outputs=[self.control.joint_target_q], device=self.device)
+            elif step < pre:  # pregrasp -> grasp
                 wp.launch(k.lerp_targets, dim=len(self.target_start),
-                          inputs=[self.target_start, self.target_end, min((step + 1) / ramp, 1.0)],
+                          inputs=[self.target_pre, self.target_start, (step + 1) / pre],
+                          outputs=[self.control.joint_target_q], device=self.device)
+            elif step < pre + squeeze:  # grasp -> squeeze
+                wp.launch(k.lerp_targets, dim=len(self.target_start),
+                          inputs=[self.target_start, self.target_end, (step - pre + 1) / squeeze],
                           outputs=[self.control.joint_target_q], device=self.device)
             if step == settle:  # then gravity: the object's weight as an external force
                 for st in (s0, s1):

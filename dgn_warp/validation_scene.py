@@ -187,6 +187,8 @@ class SceneParams:
     contact_gap: float  # [m] contact detection distance beyond the surface (no force until touching)
     contact_ke: float  # [N/m] Newton's normal contact stiffness (XPBD ignores it; MuJoCo maps it to solref)
     contact_kd: float  # [N s/m]
+    object_mass: float | None = None  # [kg] when set, the object's density is chosen to give it this mass
+    torsional_friction: float = 0.0  # torsional friction coefficient [m]; > 0: MuJoCo contacts get condim 4
 
 
 @dataclasses.dataclass
@@ -211,18 +213,43 @@ def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     return matrix_to_quat(R)
 
 
-def build_world(hand: HandModel, parts: list[tuple[np.ndarray, np.ndarray]], params: SceneParams):
-    """One world's ``ModelBuilder`` (hand welded at the identity, object free at the origin) and its layout."""
+def _builder(params: SceneParams):
+    """An empty gravity-free builder; with the MuJoCo attributes declared where a shape needs one (condim)."""
     import newton
 
     b = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, 0.0))
     b.rigid_gap = params.contact_gap
+    if params.torsional_friction > 0:
+        newton.solvers.SolverMuJoCo.register_custom_attributes(b)
+    return b
+
+
+def _convex_volume(vertices) -> float:
+    """[m^3] volume of the convex hull of ``vertices`` (K, 3)."""
+    from scipy.spatial import ConvexHull
+
+    return float(ConvexHull(np.asarray(vertices, np.float64)).volume)
+
+
+def build_world(hand: HandModel, parts: list[tuple[np.ndarray, np.ndarray]], params: SceneParams):
+    """One world's ``ModelBuilder`` (hand welded at the identity, object free at the origin) and its layout."""
+    import newton
+
+    b = _builder(params)
+    extra = {}
+    if params.torsional_friction > 0:  # MuJoCo applies torsional friction only to condim >= 4 contacts
+        extra = {"mu_torsional": params.torsional_friction}
+    shape_attrs = {"mujoco:condim": 4} if extra else None
+    density = params.object_density
+    if params.object_mass is not None:
+        volume = sum(_convex_volume(V) for V, _ in parts)
+        density = params.object_mass / volume
     hand_cfg = newton.ModelBuilder.ShapeConfig(
         density=params.hand_density, mu=params.friction, ke=params.contact_ke, kd=params.contact_kd, margin=0.0,
-        gap=params.contact_gap, collision_group=-1)  # -1: hand shapes never collide with each other
+        gap=params.contact_gap, collision_group=-1, **extra)  # -1: hand shapes never collide with each other
     obj_cfg = newton.ModelBuilder.ShapeConfig(
-        density=params.object_density, mu=params.friction, ke=params.contact_ke, kd=params.contact_kd, margin=0.0,
-        gap=params.contact_gap, collision_group=1)
+        density=density, mu=params.friction, ke=params.contact_ke, kd=params.contact_kd, margin=0.0,
+        gap=params.contact_gap, collision_group=1, **extra)
 
     L = hand.num_links
     geoms_of = [[] for _ in range(L)]
@@ -247,12 +274,13 @@ def build_world(hand: HandModel, parts: list[tuple[np.ndarray, np.ndarray]], par
             t = int(hand.geom_type[g])
             if t == GeomType.CAPSULE:
                 b.add_shape_capsule(body, xform=xf, radius=float(s[0]), half_height=float(s[1]), cfg=hand_cfg,
-                                    label=hand.geom_names[g])
+                                    label=hand.geom_names[g], custom_attributes=shape_attrs)
             elif t == GeomType.BOX:
                 b.add_shape_box(body, xform=xf, hx=float(s[0]), hy=float(s[1]), hz=float(s[2]), cfg=hand_cfg,
-                                label=hand.geom_names[g])
+                                label=hand.geom_names[g], custom_attributes=shape_attrs)
             elif t == GeomType.SPHERE:
-                b.add_shape_sphere(body, xform=xf, radius=float(s[0]), cfg=hand_cfg, label=hand.geom_names[g])
+                b.add_shape_sphere(body, xform=xf, radius=float(s[0]), cfg=hand_cfg, label=hand.geom_names[g],
+                                   custom_attributes=shape_attrs)
         par = int(hand.link_parent[i])
         if par < 0:
             joint_ids.append(b.add_joint_fixed(-1, body, label=f"{hand.link_names[i]}_weld"))
@@ -276,7 +304,7 @@ def build_world(hand: HandModel, parts: list[tuple[np.ndarray, np.ndarray]], par
     obj = b.add_body(xform=wp.transform_identity(), label="object")
     for k, (V, F) in enumerate(parts):
         mesh = newton.Mesh(np.asarray(V, np.float32), np.asarray(F, np.int32).reshape(-1))
-        b.add_shape_convex_hull(obj, mesh=mesh, cfg=obj_cfg, label=f"object_part{k}")
+        b.add_shape_convex_hull(obj, mesh=mesh, cfg=obj_cfg, label=f"object_part{k}", custom_attributes=shape_attrs)
 
     jq, jqd = b.joint_q_start, b.joint_qd_start
     coord = np.zeros(hand.num_joints, dtype=np.int32)
@@ -299,8 +327,7 @@ def build_model(hand: HandModel, parts, params: SceneParams, world_count: int, d
     import newton
 
     world, layout = build_world(hand, parts, params)
-    b = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, 0.0))
-    b.rigid_gap = params.contact_gap
+    b = _builder(params)
     b.replicate(world, world_count)
     model = b.finalize(device=device)
     return model, layout

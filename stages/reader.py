@@ -158,9 +158,13 @@ def inspect_stage(path: str):
 
 def read_grasp_stage(path: str) -> tuple[GraspSet, dict]:
     """The grasps stored at ``path`` and ``{"object_vertices" (V,3) float32 [m], "object_faces" (F,3) int32,
-    "object_scale" float, "object_source" str}``. InputError naming the file for anything off-contract."""
-    problems, grasps, obj, _ = inspect_stage(path)
+    "object_scale" float, "object_source" str, "validation_protocol" str or None}``. InputError naming the file
+    for anything off-contract."""
+    problems, grasps, obj, stage = inspect_stage(path)
     if problems:
         more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
         raise InputError(path, "; ".join(problems[:3]) + more)
+    attr = stage.GetPrimAtPath("/World/Grasps").GetAttribute("dgn:validationProtocol")
+    value = attr.Get() if attr else None
+    obj["validation_protocol"] = None if value is None else str(value)
     return grasps, obj

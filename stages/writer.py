@@ -207,7 +207,16 @@ def _author_hand(stage, layer, hand, grasps: GraspSet) -> None:
                     layer.SetTimeSample(attr_path, float(i), samples[i])
 
 
-def build_stage(grasps: GraspSet, *, hand, object_vertices, object_faces, object_scale, object_source):
+def _author_protocol(prim, protocol: str | None) -> None:
+    """``dgn:validationProtocol`` on /World/Grasps: the protocol the stage's validation results come from."""
+    from pxr import Sdf
+
+    if protocol is not None:
+        prim.CreateAttribute("dgn:validationProtocol", Sdf.ValueTypeNames.String, custom=True).Set(str(protocol))
+
+
+def build_stage(grasps: GraspSet, *, hand, object_vertices, object_faces, object_scale, object_source,
+                validation_protocol: str | None = None):
     """The stage as an anonymous Sdf layer (nothing touches the disk)."""
     from pxr import Sdf, Usd, UsdGeom, Vt
 
@@ -233,6 +242,7 @@ def build_stage(grasps: GraspSet, *, hand, object_vertices, object_faces, object
     gp.CreateAttribute("dgn:jointNames", Sdf.ValueTypeNames.TokenArray, custom=True).Set(
         Vt.TokenArray([str(j) for j in grasps.joint_names]))
     author_grasp_arrays(gp, grasps)
+    _author_protocol(gp, validation_protocol)
 
     _author_hand(stage, layer, hand, grasps)
     return layer
@@ -258,13 +268,15 @@ def export_layer(layer, path: str, fmt: str, mode: int | None = None) -> None:
 
 
 def write_grasp_stage(path: str, grasps: GraspSet, *, hand, object_vertices: np.ndarray, object_faces: np.ndarray,
-                      object_scale: float, object_source: str, keep: str = "all") -> str:
+                      object_scale: float, object_source: str, keep: str = "all",
+                      validation_protocol: str | None = None) -> str:
     """Write ``grasps`` of ``hand`` on an object as a stage at ``path``; returns the absolute path written.
 
     object_vertices: (V, 3) [m] in the object (= world) frame, already normalized and scaled; object_faces: (F, 3)
     int triangles; object_scale: the scale applied to the normalized mesh; object_source: where the mesh came from.
     keep: "all" writes every grasp, "passed" only those with ``passed_filter``. The file format follows the
     extension (.usda text, .usdc/.usd crate). Atomic: on any failure no file is left at ``path``.
+    validation_protocol: the protocol the grasps' validation results come from (``dgn:validationProtocol``), if any.
     """
     fmt = stage_format(path)
     if keep not in ("all", "passed"):
@@ -273,7 +285,8 @@ def write_grasp_stage(path: str, grasps: GraspSet, *, hand, object_vertices: np.
         grasps = grasps.subset(np.asarray(grasps.passed_filter, dtype=bool))
     _check_grasps(grasps, hand)
     layer = build_stage(grasps, hand=hand, object_vertices=object_vertices, object_faces=object_faces,
-                        object_scale=object_scale, object_source=object_source)
+                        object_scale=object_scale, object_source=object_source,
+                        validation_protocol=validation_protocol)
     path = os.path.abspath(path)
     export_layer(layer, path, fmt)
     return path
@@ -284,9 +297,10 @@ def _file_format_on_disk(path: str) -> str:
         return "usdc" if f.read(8) == b"PXR-USDC" else "usda"
 
 
-def write_validation(path: str, grasps: GraspSet) -> None:
-    """Rewrite the validation arrays (``VALIDATION_FIELDS``: sim_*, max_penetration, q1) of the stage at ``path``
-    from ``grasps`` (same grasps, same order), atomically; everything else in the stage is kept as it was."""
+def write_validation(path: str, grasps: GraspSet, protocol: str | None = None) -> None:
+    """Rewrite the validation arrays (``VALIDATION_FIELDS``: sim_*, max_penetration, q1, direction_outcome) of the
+    stage at ``path`` from ``grasps`` (same grasps, same order), atomically, and ``dgn:validationProtocol`` when
+    ``protocol`` is given; everything else in the stage is kept as it was."""
     from .reader import open_stage  # here: reader imports this module
 
     fmt = stage_format(path)
@@ -311,4 +325,5 @@ def write_validation(path: str, grasps: GraspSet) -> None:
         if np.asarray(getattr(grasps, field)).shape != shape:
             raise ValueError(f"grasps.{field} has shape {np.shape(getattr(grasps, field))}, expected {shape}")
     author_grasp_arrays(gp, grasps, VALIDATION_FIELDS)
+    _author_protocol(gp, protocol)
     export_layer(stage.GetRootLayer(), os.path.abspath(path), fmt, mode=os.stat(path).st_mode & 0o7777)

@@ -195,6 +195,8 @@ def _cases(f, ro):
         "synth-text-steps": s("--steps", "x", needle="--steps"),
         "synth-zero-batch": s("--batch-size", "0", needle="--batch-size"),
         "synth-bad-keep": s("--keep", "some", needle="--keep"),
+        "synth-unknown-protocol": s("--validate", "--protocol", "bodex", needle="--protocol"),
+        "synth-protocol-without-validate": s("--protocol", "strict", needle="--protocol"),
         "synth-unknown-device": s("--device", "tpu", needle="--device tpu"),
         "synth-missing-cuda-ordinal": s("--device", "cuda:99", needle="--device cuda:99"),
         # synth: outputs, all refused before loading or compiling anything
@@ -211,6 +213,7 @@ def _cases(f, ro):
         "validate-stage-is-a-folder": (["validate", d / "stage_folder.usda"], "is a directory", (), ()),
         "validate-bad-device": (["validate", stage, "--device", "tpu"], "--device tpu", [stage], ()),
         "validate-bad-mu": (["validate", stage, "--mu", "-1"], "--mu", [stage], ()),
+        "validate-unknown-protocol": (["validate", stage, "--protocol", "DexGraspBench2"], "--protocol", [stage], ()),
         "validate-unknown-hand": (["validate", stage, "--hand", "octopus"], "octopus", [stage], ()),
         "validate-stage-in-read-only-folder": (["validate", f"{ro}/stage.usda", "--all"], "cannot write into folder",
                                                [f"{ro}/stage.usda"], ()),

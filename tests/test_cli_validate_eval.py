@@ -68,3 +68,28 @@ def test_validate_and_eval_bad_inputs(tmp_path, capsys):
     assert main(["validate", str(junk)]) == 2
     assert "junk.usda" in capsys.readouterr().err
     assert not os.path.exists(missing)
+
+
+def test_validate_protocols_are_stored_and_reported(small_stage, capsys, tmp_path):
+    import shutil
+
+    from dgn_warp.stages import check_grasp_stage, read_grasp_stage
+
+    stage = tmp_path / "bench.usda"
+    shutil.copy(small_stage, stage)
+    assert main(["validate", str(stage), "--all", "--quiet", "--protocol", "dexgraspbench"]) == 0
+    text = capsys.readouterr().out
+    assert "dexgraspbench (success: < 5 cm and < 15 deg" in text
+    g, info = read_grasp_stage(str(stage))
+    assert info["validation_protocol"] == "dexgraspbench" and check_grasp_stage(str(stage)) == []
+    sim = np.isfinite(g.object_displacement)
+    # the benchmark's criterion: 5 cm / 15 deg, penetration gate 1 cm
+    assert np.all(g.sim_success_strict[sim] == ((g.object_displacement[sim] < 0.05) & (g.object_rotation[sim] < 15.0)
+                                                & (g.max_penetration[sim] <= 0.01)))
+    assert main(["eval", str(stage), "--sheet", str(tmp_path / "s.png")]) == 0
+    assert "validation protocol: dexgraspbench: its success is the strict % column" in capsys.readouterr().out
+    # strict: the same simulation as dexgraspnet, reported on the strict criterion
+    assert main(["validate", str(stage), "--all", "--quiet", "--protocol", "strict"]) == 0
+    rows = {ln.split("  ")[1].strip(): ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  ")}
+    assert "strict (success: < 2 cm and < 15 deg" in rows["protocol"]
+    assert read_grasp_stage(str(stage))[1]["validation_protocol"] == "strict"

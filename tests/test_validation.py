@@ -234,3 +234,66 @@ def test_batched_presqueeze_matches_per_grasp_least_squares(shadow):
         np.testing.assert_allclose(out[g], np.clip(q[g] + dq, lo, hi), atol=1e-10)
         if rows:  # the step does what it is for: each contacting row moves by -depth (where no limit clips it)
             assert not np.allclose(out[g], q[g])
+
+
+def test_protocols_and_the_dexgraspbench_preset():
+    from dgn_warp.validation import ValidationProtocol, dexgraspbench_config, protocol_config
+
+    assert ValidationConfig().protocol is ValidationProtocol.DEXGRASPNET
+    assert protocol_config("strict").protocol is ValidationProtocol.STRICT
+    assert protocol_config("strict").max_displacement == ValidationConfig().max_displacement  # same physics
+    assert ValidationProtocol("dexgraspnet").success_field == "sim_success"
+    assert ValidationProtocol.STRICT.success_field == ValidationProtocol.DEXGRASPBENCH.success_field \
+        == "sim_success_strict"
+    c = dexgraspbench_config()
+    assert protocol_config("dexgraspbench") == c and c.protocol is ValidationProtocol.DEXGRASPBENCH
+    # DexGraspBench config/task/eval.yaml, src/util/hand_util.py, src/task/eval_func/fc_mocap.py
+    assert (c.object_mass, c.friction, c.torsional_friction) == (0.1, 0.6, 0.02)
+    assert (c.max_displacement, c.max_rotation_deg, c.max_penetration) == (0.05, 15.0, 0.01)
+    assert c.dt / c.substeps == pytest.approx(0.004) and c.steps * c.dt == pytest.approx(2.0)  # a 2 s hold
+    assert c.gravity * c.object_mass == pytest.approx(1.0)  # the benchmark's force: 10 * obj_mass N
+    assert c.pregrasp_steps * c.dt == pytest.approx(0.4) and c.squeeze_steps * c.dt == pytest.approx(0.4)
+    assert c.settle_steps == c.pregrasp_steps + c.squeeze_steps and c.pregrasp_distance > 0
+    assert (c.mujoco_cone, c.mujoco_impratio, c.contact_time_constant) == ("elliptic", 10.0, 0.0125)
+    assert dexgraspbench_config(solver="mujoco_cpu").solver is ValidationSolver.MUJOCO_CPU
+    with pytest.raises(ValueError):
+        ValidationConfig(protocol="nope")
+    with pytest.raises(ValueError):
+        ValidationConfig(pregrasp_distance=0.005)  # a pregrasp needs closing steps
+    with pytest.raises(ValueError):
+        ValidationConfig(settle_steps=10, pregrasp_steps=8, squeeze_steps=8)
+    with pytest.raises(ValueError):
+        ValidationConfig(object_mass=0.0)
+
+
+def test_dexgraspbench_protocol_pinch_holds_far_hand_fails(shadow, pinch):
+    """The firm pinch holds under the DexGraspBench test (100 g, mu 0.6 / 0.02, pregrasp -> grasp -> squeeze,
+    1 N along 6 directions for 2 s); the same hand 30 cm away does not."""
+    from dgn_warp.grasps import DIRECTION_STEADY
+    from dgn_warp.validation import dexgraspbench_config
+
+    obj, g = pinch
+    both = g.subset([0, 0])
+    both.root_position[1] += np.array([0.0, 0.0, 0.3], np.float32)
+    out = validate_grasps(shadow, obj, both, config=dexgraspbench_config(solver="mujoco_cpu"), device="cpu",
+                          progress=False)
+    assert out.sim_success_strict[0], (out.object_displacement, out.object_rotation)
+    assert out.object_displacement[0] < 0.05 and out.object_rotation[0] < 15.0
+    assert (out.direction_outcome[0] & DIRECTION_STEADY).all()
+    assert not out.sim_success_strict[1] and not out.sim_success[1]
+    assert out.object_displacement[1] > 0.05  # 1 N on 100 g for 2 s: it flew off
+    assert not (out.direction_outcome[1] & DIRECTION_STEADY).any()
+
+
+def test_object_mass_override_sets_the_mass(shadow, pinch):
+    from dgn_warp.validation import _object_parts
+    from dgn_warp.validation_scene import build_world
+
+    obj, _ = pinch
+    parts = _object_parts(obj, ValidationConfig())
+    for cfg, want in ((ValidationConfig(object_mass=0.1), 0.1), (ValidationConfig(torsional_friction=0.02), None)):
+        _, layout = build_world(shadow, parts, cfg.scene_params())
+        if want is not None:
+            assert layout.object_mass == pytest.approx(want, rel=1e-4)
+        else:  # from the density: 500 kg/m^3 times the box's volume
+            assert layout.object_mass == pytest.approx(500.0 * np.prod(2 * obj.vertices.max(0)), rel=0.02)
