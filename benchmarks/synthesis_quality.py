@@ -1,22 +1,80 @@
-"""Synthesis quality per object: share passing the filter, mean E_fc, contact distance and penetration.
+"""Synthesis quality per object: share passing the filter, why the others fail, mean E_fc, contact distance,
+penetration, and the time per optimizer step.
 
     python benchmarks/synthesis_quality.py --device cpu --objects mug,bottle --num 64 --steps 3000
+    python benchmarks/synthesis_quality.py --objects thin --num 16 --steps 1000     # the thin and flat shapes
 
 Figures are over the grasps that pass the filter (the ones a dataset keeps); "all" columns cover every grasp.
 Contact distance is each grasp's largest |signed distance| over its contacts; penetration is each grasp's deepest
-object point inside the hand (or hand sphere inside the object).
+object point inside the hand (or hand sphere inside the object). "failing terms" counts, over the grasps that fail
+the filter, how many fail each term (``dgn_warp.metrics.failure_breakdown``; a grasp may fail several):
+cd = contact distance, pen = penetration, fc = E_fc, spen = E_spen, jnt = E_joints. "ms/step" is the optimizer's
+wall time divided by the steps (the whole batch per step).
+
+Besides the built-in objects (``dgn-warp info``), ``--objects`` takes these thin and flat shapes, built here in
+metres and loaded at their own size (``thin`` = all five):
+
+- ``plate3mm``: a disc 12 cm across and 3 mm thick;
+- ``bowl``: a shallow bowl, a 3 mm spherical shell (radius 12 cm) cut 2.5 cm deep, ~14 cm across;
+- ``cup``: a cup 8 cm across and 10 cm tall with 1.5 mm walls and a 2 mm base;
+- ``rod5mm``: a rod 5 mm thick and 15 cm long;
+- ``flatbox``: a box 12 x 8 x 1.5 cm.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import time
+
+THIN_SHAPES = ("plate3mm", "bowl", "cup", "rod5mm", "flatbox")
+
+
+def thin_shape(name: str):
+    """(vertices (V, 3) [m], faces (F, 3)) of one of THIN_SHAPES, watertight (manifold3d CSG)."""
+    import numpy as np
+    from manifold3d import Manifold
+
+    if name == "plate3mm":
+        m = Manifold.cylinder(0.003, 0.06, 0.06, 96)
+    elif name == "bowl":
+        r, t, depth = 0.12, 0.003, 0.025
+        shell = Manifold.sphere(r, 128) - Manifold.sphere(r - t, 128)
+        m = shell ^ Manifold.cube((2 * r, 2 * r, depth)).translate((-r, -r, -r))  # the bottom 2.5 cm of the shell
+    elif name == "cup":
+        m = Manifold.cylinder(0.10, 0.04, 0.04, 96) - Manifold.cylinder(0.10, 0.0385, 0.0385, 96).translate(
+            (0.0, 0.0, 0.002))
+    elif name == "rod5mm":
+        m = Manifold.cylinder(0.15, 0.0025, 0.0025, 24)
+    elif name == "flatbox":
+        m = Manifold.cube((0.12, 0.08, 0.015))
+    else:
+        raise KeyError(name)
+    mesh = m.to_mesh64()
+    return (np.asarray(mesh.vert_properties, np.float64)[:, :3], np.asarray(mesh.tri_verts, np.int32))
+
+
+def load(name: str, folder: str):
+    """A built-in object at 0.1 m, or a thin shape at its own size (scale = its bounding-box-centred radius)."""
+    import numpy as np
+    import trimesh
+
+    from dgn_warp.objects import load_object
+
+    if name not in THIN_SHAPES:
+        return load_object(name)
+    v, f = thin_shape(name)
+    centre = 0.5 * (v.min(0) + v.max(0))
+    path = os.path.join(folder, f"{name}.stl")
+    trimesh.Trimesh(v, f, process=False).export(path)
+    return load_object(path, scale=float(np.linalg.norm(v - centre, axis=1).max()))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--objects", default="mug,bottle")
+    ap.add_argument("--objects", default="mug,bottle", help="comma-separated; 'thin' = " + ",".join(THIN_SHAPES))
     ap.add_argument("--num", type=int, default=64)
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
@@ -29,26 +87,33 @@ def main() -> None:
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.hands import load_hand
-    from dgn_warp.objects import load_object
+    from dgn_warp.metrics import failure_breakdown
     from dgn_warp.synthesis import synthesize
 
+    names = [n for item in a.objects.split(",") for n in (THIN_SHAPES if item == "thin" else (item,))]
     hand = load_hand("shadow", visuals=False)
     print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
-    print(f"{'object':>8} {'pass %':>7} {'E_fc':>7} {'contact mm':>11} {'max pen mm':>11} {'mean pen mm':>12} "
-          f"{'E_fc all':>9} {'time s':>7}")
-    for name in a.objects.split(","):
-        obj = load_object(name)
-        cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps))
-        t = time.perf_counter()
-        g = synthesize(hand, obj, cfg, device=a.device, progress=False).grasps
-        dt = time.perf_counter() - t
-        p = g.passed_filter
-        sel = p if p.any() else np.zeros_like(p)
-        f = lambda x: float(np.mean(x[sel])) if sel.any() else float("nan")  # noqa: E731
-        mx = float(np.max(g.max_penetration[sel])) if sel.any() else float("nan")
-        print(f"{name:>8} {100 * p.mean():>7.1f} {f(g.terms['E_fc']):>7.3f} {1000 * f(g.contact_distance_max):>11.2f} "
-              f"{1000 * mx:>11.2f} {1000 * f(g.max_penetration):>12.2f} {float(np.mean(g.terms['E_fc'])):>9.3f} "
-              f"{dt:>7.1f}")
+    print(f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
+          f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
+    with tempfile.TemporaryDirectory() as folder:
+        for name in names:
+            obj = load(name, folder)
+            size = " x ".join(f"{100 * d:.1f}" for d in np.ptp(obj.vertices, axis=0))
+            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps))
+            t = time.perf_counter()
+            result = synthesize(hand, obj, cfg, device=a.device, progress=False)
+            dt = time.perf_counter() - t
+            g = result.grasps
+            p = g.passed_filter
+            b = failure_breakdown(g).filter_terms
+            terms = "/".join(str(b[k]) for k in ("contact distance", "penetration", "E_fc", "E_spen", "E_joints"))
+            sel = p if p.any() else np.zeros_like(p)
+            f = lambda x: float(np.mean(x[sel])) if sel.any() else float("nan")  # noqa: E731
+            mx = float(np.max(g.max_penetration[sel])) if sel.any() else float("nan")
+            ms = 1000 * result.timings["optimize"] / a.steps
+            print(f"{name:>9} {size:>14} {100 * p.mean():>7.1f} {terms:>35} {f(g.terms['E_fc']):>7.3f} "
+                  f"{1000 * f(g.contact_distance_max):>11.2f} {1000 * mx:>11.2f} {float(np.mean(g.terms['E_fc'])):>9.3f} "
+                  f"{ms:>8.1f} {dt:>7.1f}", flush=True)
 
 
 if __name__ == "__main__":
