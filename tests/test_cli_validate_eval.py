@@ -31,6 +31,13 @@ def test_validate_writes_results_into_the_stage(small_stage, capsys):
                                                 & (g.object_rotation[sim] < 15.0)
                                                 & (g.max_penetration[sim] <= 0.001)))
     assert not np.any(g.sim_success_strict[~sim])
+    # the per-direction record agrees with the summary flags: strict holds exactly when every direction is steady
+    from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY
+
+    assert np.all((g.direction_outcome[sim] != DIRECTION_NOT_RUN).all(1))
+    assert np.all((g.direction_outcome[~sim] == DIRECTION_NOT_RUN).all(1))
+    steady = ((g.direction_outcome & DIRECTION_STEADY) != 0).all(1)
+    np.testing.assert_array_equal(g.sim_success_strict[sim], steady[sim] & (g.max_penetration[sim] <= 0.001))
 
 
 def test_eval_prints_the_table_and_writes_a_sheet(small_stage, capsys, tmp_path):
@@ -38,6 +45,12 @@ def test_eval_prints_the_table_and_writes_a_sheet(small_stage, capsys, tmp_path)
     assert main(["eval", str(small_stage), "--sheet", str(sheet)]) == 0
     text = capsys.readouterr().out
     assert "filter %" in text and "strict %" in text and "Q1" in text and "validated" in text
+    from dgn_warp.metrics import failure_breakdown, format_breakdown
+    from dgn_warp.stages import read_grasp_stage
+
+    # the breakdown of why grasps fail, as the library computes it from the stage
+    assert format_breakdown(failure_breakdown(read_grasp_stage(str(small_stage))[0])) in text
+    assert "failed the filter:" in text
     from PIL import Image
 
     img = np.asarray(Image.open(sheet).convert("RGB")).astype(float)
@@ -55,3 +68,28 @@ def test_validate_and_eval_bad_inputs(tmp_path, capsys):
     assert main(["validate", str(junk)]) == 2
     assert "junk.usda" in capsys.readouterr().err
     assert not os.path.exists(missing)
+
+
+def test_validate_protocols_are_stored_and_reported(small_stage, capsys, tmp_path):
+    import shutil
+
+    from dgn_warp.stages import check_grasp_stage, read_grasp_stage
+
+    stage = tmp_path / "bench.usda"
+    shutil.copy(small_stage, stage)
+    assert main(["validate", str(stage), "--all", "--quiet", "--protocol", "dexgraspbench"]) == 0
+    text = capsys.readouterr().out
+    assert "dexgraspbench (success: < 5 cm and < 15 deg" in text
+    g, info = read_grasp_stage(str(stage))
+    assert info["validation_protocol"] == "dexgraspbench" and check_grasp_stage(str(stage)) == []
+    sim = np.isfinite(g.object_displacement)
+    # the benchmark's criterion: 5 cm / 15 deg, penetration gate 1 cm
+    assert np.all(g.sim_success_strict[sim] == ((g.object_displacement[sim] < 0.05) & (g.object_rotation[sim] < 15.0)
+                                                & (g.max_penetration[sim] <= 0.01)))
+    assert main(["eval", str(stage), "--sheet", str(tmp_path / "s.png")]) == 0
+    assert "validation protocol: dexgraspbench: its success is the strict % column" in capsys.readouterr().out
+    # strict: the same simulation as dexgraspnet, reported on the strict criterion
+    assert main(["validate", str(stage), "--all", "--quiet", "--protocol", "strict"]) == 0
+    rows = {ln.split("  ")[1].strip(): ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  ")}
+    assert "strict (success: < 2 cm and < 15 deg" in rows["protocol"]
+    assert read_grasp_stage(str(stage))[1]["validation_protocol"] == "strict"
