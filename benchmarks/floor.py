@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 
+from dgn_warp.pose import pose_dim
+
 
 def counts(hand, points: int = 2000, near_fraction: float = 0.15, n_contact: int = 4, bvh_visits: int = 24):
     G = len(hand.geom_names)
@@ -20,7 +22,7 @@ def counts(hand, points: int = 2000, near_fraction: float = 0.15, n_contact: int
     P2 = len(hand.sphere_pairs)
     L = hand.num_links
     J = hand.num_joints
-    D = 9 + J
+    D = pose_dim(J)
     per = {}
     # forward kinematics: per link ~4 chain steps of (3x3 @ 3x3 = 45, Rodrigues ~40, mat-vec 15); backward ~2x
     per["forward_kinematics"] = (L * 4 * 100 * 3, L * (9 + 3) * 4 * 3)

@@ -14,6 +14,7 @@ import warp as wp
 
 from dgn_warp.energy import GraspEnergy
 from dgn_warp.kernels import annealing as K
+from dgn_warp.pose import pose_dim
 from dgn_warp.random_streams import GraspKeys, Stream
 
 
@@ -59,7 +60,7 @@ class Annealer:
         self.energy = energy
         self.config = config
         n, dev = energy.n_grasp, energy.device
-        D = energy.hand.hand.pose_dim
+        D = pose_dim(energy.hand.hand.num_joints)
         nc = config.n_contact
         self.pose = wp.zeros((n, D), dtype=float, device=dev)
         self.pose_prop = wp.zeros((n, D), dtype=float, device=dev, requires_grad=True)

@@ -9,14 +9,7 @@ from dgn_warp.energy import EnergyWeights, GraspEnergy, ObjectArrays
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
-from dgn_warp.hands.kinematics import wxyz_to_matrix
-
-
-def grasps_to_poses(grasps: GraspSet) -> np.ndarray:
-    """(N, 9 + J) float32 pose vectors from a GraspSet's root position, quaternion (w first) and joints."""
-    R = wxyz_to_matrix(grasps.root_orientation).reshape(-1, 3, 3)
-    return np.concatenate([grasps.root_position, R[:, :, 0], R[:, :, 1], grasps.joint_positions], axis=1).astype(
-        np.float32)
+from dgn_warp.pose import grasp_poses
 
 
 def penetration_depth(hand: HandModel, grasps: GraspSet, object_vertices: np.ndarray, object_faces: np.ndarray,
@@ -29,7 +22,7 @@ def penetration_depth(hand: HandModel, grasps: GraspSet, object_vertices: np.nda
     device = wp.get_device(device)
     energy = GraspEnergy(HandArrays.upload(hand, device), ObjectArrays(object_vertices, object_faces, surface_points,
                                                                          device), n, 1, EnergyWeights())
-    pose = wp.array(grasps_to_poses(grasps), dtype=float, device=device)
+    pose = wp.array(grasp_poses(grasps), dtype=float, device=device)
     contacts = wp.zeros((n, 1), dtype=int, device=device)
     energy.forward(pose, contacts)
     return energy.penetration_depth()

@@ -13,6 +13,7 @@ import numpy as np
 
 from dgn_warp.hands import HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.pose import pose_vectors
 from dgn_warp.random_streams import GraspKeys, Stream
 
 
@@ -148,16 +149,5 @@ def initial_poses(hand: HandModel, anchors: PalmAnchors, keys: GraspKeys,
     jitter = np.clip(z[:, 3:], -2, 2)  # truncate the normal at two sigma
     joints = np.clip(hand.canonical_joints + jitter * sigma, lo, hi)
 
-    pose = np.concatenate([root, R[:, :, 0], R[:, :, 1], joints], axis=1)
-    return pose.astype(np.float32)
+    return pose_vectors(root, R, joints)
 
-
-def pose_to_root(pose: np.ndarray):
-    """Root position (N,3) [m], rotation matrices (N,3,3) and joints (N,J) from pose vectors (N, 9+J)."""
-    pose = np.asarray(pose, dtype=np.float64)
-    a, b = pose[:, 3:6], pose[:, 6:9]
-    c0 = a / np.linalg.norm(a, axis=1, keepdims=True)
-    b = b - np.sum(c0 * b, axis=1, keepdims=True) * c0
-    c1 = b / np.linalg.norm(b, axis=1, keepdims=True)
-    c2 = np.cross(c0, c1)
-    return pose[:, :3], np.stack([c0, c1, c2], axis=2), pose[:, 9:]

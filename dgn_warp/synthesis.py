@@ -13,11 +13,11 @@ from dgn_warp.annealing import Annealer, AnnealingConfig
 from dgn_warp.config import SynthesisConfig
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.filter import passes_filter
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
-from dgn_warp.hands.kinematics import matrix_to_wxyz
-from dgn_warp.initialization import PalmAnchors, initial_poses, pose_to_root
+from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.pose import grasps_from_poses
 from dgn_warp.random_streams import GraspKeys, Stream, job_key, job_stream_seed
 
 
@@ -34,24 +34,6 @@ def _progress(total: int, desc: str, enabled: bool):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="step", disable=not enabled, dynamic_ncols=True, leave=True)
-
-
-def poses_to_grasps(hand: HandModel, pose: np.ndarray, energy: np.ndarray, terms: dict[str, np.ndarray],
-                    passed: np.ndarray, contact_distance_max: np.ndarray,
-                    penetration: np.ndarray | None = None) -> GraspSet:
-    root, R, joints = pose_to_root(pose)
-    return GraspSet(
-        hand=hand.name,
-        joint_names=hand.joint_names,
-        root_position=root.astype(np.float32),
-        root_orientation=matrix_to_wxyz(R).astype(np.float32),
-        joint_positions=joints.astype(np.float32),
-        energy=energy.astype(np.float32),
-        terms={k: terms[k].astype(np.float32) for k in ENERGY_TERMS},
-        passed_filter=passed.astype(bool),
-        contact_distance_max=contact_distance_max.astype(np.float32),
-        max_penetration=None if penetration is None else penetration.astype(np.float32),
-    )
 
 
 def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4) -> int:
@@ -151,7 +133,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         # copies: on the CPU .numpy() is a view of buffers the next batch overwrites
         contact_idx.append(opt.contacts.numpy().copy())
         contact_pts.append(energy.contact_pos.numpy().copy())
-        results.append(poses_to_grasps(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
+        results.append(grasps_from_poses(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
         t_eval += time.perf_counter() - t
     timings.update(init=t_init, optimize=t_opt, evaluate=t_eval)
     grasps = GraspSet.concatenate(results)

@@ -82,11 +82,6 @@ class HandModel:
     def num_joints(self) -> int:
         return len(self.joint_names)
 
-    @property
-    def pose_dim(self) -> int:
-        """Length of a hand pose vector: 3 translation + 6D rotation + J joint angles."""
-        return 9 + self.num_joints
-
     def link_depth(self) -> np.ndarray:
         depth = np.zeros(self.num_links, dtype=np.int32)
         for i in range(1, self.num_links):

@@ -9,5 +9,6 @@ Modules:
     penetration   non-differentiable depth queries used by the filter and validation
 
 Array conventions: the batch (grasps) is the leading dimension; lengths are metres, angles radians. A hand pose
-vector is ``(3 translation [m], 6D rotation (first two columns of R), J joint angles [rad])``.
+vector is ``(3 translation [m], 6D rotation (first two columns of R), J joint angles [rad])``; its layout is
+``dgn_warp.pose``, whose constants the kernels index it with.
 """

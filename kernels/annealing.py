@@ -6,6 +6,8 @@ can be captured once in a CUDA graph and replayed.
 
 import warp as wp
 
+from .fk import POSE_JOINTS
+
 
 @wp.kernel
 def rmsprop_proposal(
@@ -28,8 +30,8 @@ def rmsprop_proposal(
     e = mu * gr * gr + (1.0 - mu) * ema[g, d]
     ema[g, d] = e
     x = pose[g, d] - lr * gr / (wp.sqrt(e) + 1.0e-6)
-    if project != 0 and d >= 9:
-        x = wp.clamp(x, lower[d - 9], upper[d - 9])
+    if project != 0 and d >= POSE_JOINTS:
+        x = wp.clamp(x, lower[d - POSE_JOINTS], upper[d - POSE_JOINTS])
     proposal[g, d] = x
 
 

@@ -15,6 +15,7 @@ Terms (one value per grasp, shape (n_grasp,)):
 
 import warp as wp
 
+from .fk import POSE_JOINTS
 from .geometry import GEOM_BOX, GEOM_CAPSULE, sd_geom
 from .object_sdf import object_penetration, object_penetration_grad, object_sdf
 
@@ -118,7 +119,7 @@ def joint_limits(
     e_joints: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, j = wp.tid()
-    q = pose[g, 9 + j]
+    q = pose[g, POSE_JOINTS + j]
     v = wp.max(q - upper[j], 0.0) + wp.max(lower[j] - q, 0.0)
     if v > 0.0:
         wp.atomic_add(e_joints, g, v)
@@ -134,7 +135,7 @@ def joint_couplings(
     e_joints: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, c = wp.tid()
-    err = wp.abs(pose[g, 9 + follower[c]] - ratio[c] * pose[g, 9 + leader[c]]) - tolerance[c]
+    err = wp.abs(pose[g, POSE_JOINTS + follower[c]] - ratio[c] * pose[g, POSE_JOINTS + leader[c]]) - tolerance[c]
     if err > 0.0:
         wp.atomic_add(e_joints, g, err)
 

@@ -6,16 +6,28 @@ Each thread computes one link of one grasp by walking that link's root-to-link c
 
 import warp as wp
 
+from dgn_warp.pose import JOINTS_START, ROTATION_COLUMN_0, ROTATION_COLUMN_1, TRANSLATION
+
 from .geometry import axis_angle_matrix, rot6d_to_matrix
 
 MAX_CHAIN = wp.constant(8)  # longest root-to-link chain supported (ShadowHand: 6)
+# the pose layout of dgn_warp.pose, as kernel constants
+POSE_TRANSLATION = wp.constant(TRANSLATION.start)
+POSE_ROTATION_COLUMN_0 = wp.constant(ROTATION_COLUMN_0.start)
+POSE_ROTATION_COLUMN_1 = wp.constant(ROTATION_COLUMN_1.start)
+POSE_JOINTS = wp.constant(JOINTS_START)
+
+
+@wp.func
+def pose_vec3(pose: wp.array2d[float], g: int, start: int) -> wp.vec3:
+    return wp.vec3(pose[g, start], pose[g, start + 1], pose[g, start + 2])
 
 
 @wp.func
 def root_frame(pose: wp.array2d[float], g: int):
-    t = wp.vec3(pose[g, 0], pose[g, 1], pose[g, 2])
-    a = wp.vec3(pose[g, 3], pose[g, 4], pose[g, 5])
-    b = wp.vec3(pose[g, 6], pose[g, 7], pose[g, 8])
+    t = pose_vec3(pose, g, POSE_TRANSLATION)
+    a = pose_vec3(pose, g, POSE_ROTATION_COLUMN_0)
+    b = pose_vec3(pose, g, POSE_ROTATION_COLUMN_1)
     return rot6d_to_matrix(a, b), t
 
 
@@ -42,7 +54,7 @@ def forward_kinematics(
             pl = p + R @ po
             j = link_joint[li]
             if j >= 0:
-                Rj = axis_angle_matrix(joint_axis[j], pose[g, 9 + j])
+                Rj = axis_angle_matrix(joint_axis[j], pose[g, POSE_JOINTS + j])
                 a = joint_anchor[j]
                 pl = pl + Rl @ (a - Rj @ a)
                 Rl = Rl @ Rj

@@ -9,6 +9,7 @@ from warp.autograd import gradcheck
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.pose import JOINTS_START
 from dgn_warp.random_streams import GraspKeys
 from dgn_warp.kernels.object_sdf import object_sdf_points
 
@@ -30,7 +31,7 @@ def _poses(shadow, mesh, n, pull_in):
     pose = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(n))).astype(np.float64)
     pose[:, :3] *= pull_in
     rng = np.random.default_rng(0)
-    pose[:, 9:] += rng.normal(size=(n, shadow.num_joints)) * 0.4  # some limits and couplings violated
+    pose[:, JOINTS_START:] += rng.normal(size=(n, shadow.num_joints)) * 0.4  # some limits and couplings violated
     return pose.astype(np.float32)
 
 

@@ -5,10 +5,11 @@ import pytest
 import trimesh
 
 from dgn_warp.evaluation import penetration_depth
-from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses, pose_to_root
+from dgn_warp.grasps import ENERGY_TERMS
+from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
 from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.pose import grasps_from_poses, split_pose
 from dgn_warp.random_streams import GraspKeys
-from dgn_warp.synthesis import poses_to_grasps
 
 
 @pytest.mark.parametrize("name", ["mug", "plate"])
@@ -17,7 +18,7 @@ def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
     n = 64
     anchors = PalmAnchors.build(obj.vertices, obj.faces, n, seed=0)
     pose = initial_poses(shadow, anchors, GraspKeys.of(0, np.arange(n)), InitConfig())
-    root, R, joints = pose_to_root(pose)
+    root, R, joints = split_pose(pose)
     mesh = trimesh.Trimesh(obj.vertices, obj.faces)
     palm = root + np.einsum("nij,j->ni", R, shadow.palm_center)
     normal = np.einsum("nij,j->ni", R, shadow.palm_normal)
@@ -30,8 +31,7 @@ def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
     assert np.all(joints >= shadow.joint_lower - 1e-6) and np.all(joints <= shadow.joint_upper + 1e-6)
     # the hands start clear of the object: no penetration for nearly all of them
     z = np.zeros(n, np.float32)
-    grasps = poses_to_grasps(shadow, pose, z, {k: z for k in ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")},
-                             np.zeros(n, bool), z)
+    grasps = grasps_from_poses(shadow, pose, z, {k: z for k in ENERGY_TERMS}, np.zeros(n, bool), z)
     depth = penetration_depth(shadow, grasps, obj.vertices, obj.faces, sample_surface_points(obj, 1000), device=device)
     assert np.mean(depth == 0) >= 0.9
     # and spread around it: anchors cover several directions

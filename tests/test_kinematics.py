@@ -8,6 +8,7 @@ import warp as wp
 
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.kernels.fk import forward_kinematics
+from dgn_warp.pose import pose_vectors
 
 
 def _mujoco_model(tmp_path, hand):
@@ -39,14 +40,14 @@ def test_fk_matches_mujoco(tmp_path, shadow, device):
     qr /= np.linalg.norm(qr, axis=1, keepdims=True)
     R0 = quat_to_matrix(qr)
     t0 = rng.normal(size=(n, 3)) * 0.1
-    pose = np.concatenate([t0, R0[:, :, 0], R0[:, :, 1], q], axis=1)
+    pose = pose_vectors(t0, R0, q)
 
     h = HandArrays.upload(shadow, device)
     L = shadow.num_links
     link_rot = wp.zeros((n, L), dtype=wp.mat33, device=device)
     link_pos = wp.zeros((n, L), dtype=wp.vec3, device=device)
     wp.launch(forward_kinematics, dim=(n, L), device=device,
-              inputs=[wp.array(pose.astype(np.float32), dtype=float, device=device), h.link_chain, h.offset_rot,
+              inputs=[wp.array(pose, dtype=float, device=device), h.link_chain, h.offset_rot,
                       h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor], outputs=[link_rot, link_pos])
     R = link_rot.numpy()
     p = link_pos.numpy()

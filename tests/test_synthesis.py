@@ -6,10 +6,9 @@ import trimesh
 
 from dgn_warp.annealing import AnnealingConfig
 from dgn_warp.config import SynthesisConfig
-from dgn_warp.evaluation import grasps_to_poses
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.initialization import pose_to_root
 from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.pose import grasp_poses, split_pose
 from dgn_warp.synthesis import synthesize
 
 
@@ -48,8 +47,7 @@ def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device)
 
     mesh = trimesh.Trimesh(obj.vertices, obj.faces)
     surface = sample_surface_points(obj, 2000, seed=5)
-    pose = grasps_to_poses(g)
-    root, R, joints = pose_to_root(pose)
+    root, R, joints = split_pose(grasp_poses(g))
     for i in kept:
         # contact points: recomputed from the candidates with numpy FK, then measured with trimesh
         Rl, pl = link_transforms(shadow, joints[i], R[i], root[i])
