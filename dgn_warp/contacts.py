@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
-from dgn_warp.hands.model import GeomType
 from dgn_warp.metrics import q1_epsilon
 
 __all__ = ["link_surface_samples", "grasp_root_pose", "grasp_contacts", "grasp_q1"]

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import warp as wp
 
-from dgn_warp.hands import HandModel
+from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import quat_to_matrix
 from dgn_warp.kernels.fk import MAX_CHAIN
 
@@ -31,8 +31,8 @@ def link_chains(hand: HandModel) -> np.ndarray:
 def geom_bounds(hand: HandModel) -> np.ndarray:
     """(G,) [m] bounding-sphere radius of each collision primitive about its centre."""
     s = hand.geom_size
-    return np.where(hand.geom_type == 0, s[:, 0] + s[:, 1],
-                    np.where(hand.geom_type == 1, np.linalg.norm(s, axis=1), s[:, 0])) + 1e-4
+    return np.where(hand.geom_type == GeomType.CAPSULE, s[:, 0] + s[:, 1],
+                    np.where(hand.geom_type == GeomType.BOX, np.linalg.norm(s, axis=1), s[:, 0])) + 1e-4
 
 
 @dataclasses.dataclass

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from dgn_warp.hands import HandModel
+from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 from dgn_warp.pose import pose_vectors
 from dgn_warp.random_streams import GraspKeys, Stream
@@ -41,12 +41,12 @@ def hand_reach(hand: HandModel) -> float:
         c = R[li] @ hand.geom_pos[g] + p[li]
         Rg = R[li] @ quat_to_matrix(hand.geom_quat[g])
         s = hand.geom_size[g]
-        if hand.geom_type[g] == 0:  # capsule: ends of the axis plus radius
+        if hand.geom_type[g] == GeomType.CAPSULE:  # ends of the axis plus radius
             ends = [c + Rg[:, 2] * s[1], c - Rg[:, 2] * s[1]]
             ext = max(float((e - hand.palm_center) @ hand.palm_normal) for e in ends) + s[0]
-        elif hand.geom_type[g] == 1:
+        elif hand.geom_type[g] == GeomType.BOX:
             ext = float((c - hand.palm_center) @ hand.palm_normal) + float(np.abs(Rg.T @ hand.palm_normal) @ s)
-        else:
+        else:  # sphere
             ext = float((c - hand.palm_center) @ hand.palm_normal) + s[0]
         reach = max(reach, ext)
     return reach

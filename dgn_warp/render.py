@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 
@@ -181,8 +182,6 @@ def _hand_mesh_local(hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     parts = [(v.vertices, v.faces, v.link) for v in hand.visuals]
     if not parts:
         import trimesh
-
-        from dgn_warp.hands.model import GeomType
 
         for g in range(len(hand.geom_names)):
             t, s = int(hand.geom_type[g]), hand.geom_size[g]

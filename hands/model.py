@@ -18,7 +18,7 @@ import numpy as np
 
 
 class GeomType(enum.IntEnum):
-    """Collision primitive types. Values are shared with the Warp kernels."""
+    """Collision primitive types, of host code and kernels alike (Warp compiles a member in a kernel to its value)."""
 
     CAPSULE = 0  # size = (radius, half_length, 0): axis along the geom's local z
     BOX = 1  # size = half extents (x, y, z)

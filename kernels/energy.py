@@ -15,8 +15,10 @@ Terms (one value per grasp, shape (n_grasp,)):
 
 import warp as wp
 
+from dgn_warp.hands import GeomType
+
 from .fk import POSE_JOINTS
-from .geometry import GEOM_BOX, GEOM_CAPSULE, sd_geom
+from .geometry import sd_geom
 from .object_sdf import object_penetration, object_penetration_grad, object_sdf
 
 
@@ -162,14 +164,14 @@ def weighted_sum(
 @wp.func
 def sd_geom_grad(kind: int, p: wp.vec3, size: wp.vec3) -> wp.vec3:
     """Gradient of ``sd_geom`` with respect to the point, in the geom frame (valid where the point is inside)."""
-    if kind == GEOM_CAPSULE:
+    if kind == GeomType.CAPSULE:
         z = wp.clamp(p[2], -size[1], size[1])
         r = p - wp.vec3(0.0, 0.0, z)
         length = wp.length(r)
         if length > 1.0e-9:
             return r / length
         return wp.vec3(1.0, 0.0, 0.0)
-    if kind == GEOM_BOX:
+    if kind == GeomType.BOX:
         # inside a box the distance is to the nearest face: the gradient is that face's normal
         q = wp.vec3(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
         if q[0] >= q[1] and q[0] >= q[2]:

@@ -2,9 +2,7 @@
 
 import warp as wp
 
-GEOM_CAPSULE = wp.constant(0)
-GEOM_BOX = wp.constant(1)
-GEOM_SPHERE = wp.constant(2)
+from dgn_warp.hands import GeomType  # Warp reads IntEnum members in kernels as compile-time constants
 
 
 @wp.func
@@ -44,9 +42,9 @@ def sd_box(p: wp.vec3, half: wp.vec3) -> float:
 
 @wp.func
 def sd_geom(kind: int, p: wp.vec3, size: wp.vec3) -> float:
-    """Signed distance to a collision primitive of type ``kind`` (see GeomType) for a point in its frame."""
-    if kind == GEOM_CAPSULE:
+    """Signed distance to a collision primitive of type ``kind`` for a point in its frame."""
+    if kind == GeomType.CAPSULE:
         return sd_capsule(p, size[0], size[1])
-    if kind == GEOM_BOX:
+    if kind == GeomType.BOX:
         return sd_box(p, size)
     return wp.length(p) - size[0]

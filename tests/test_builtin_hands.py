@@ -11,10 +11,9 @@ import os
 import numpy as np
 import pytest
 
-from dgn_warp.hands import load_hand
+from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.builtin import BUILTIN, main as builtin_main, spec_for
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.hands.model import GeomType
 
 import dgn_warp.hands as hands_package  # noqa: E402
 

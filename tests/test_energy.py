@@ -8,6 +8,7 @@ from warp.autograd import gradcheck
 
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
+from dgn_warp.hands import GeomType
 from dgn_warp.initialization import PalmAnchors, initial_poses
 from dgn_warp.pose import JOINTS_START
 from dgn_warp.random_streams import GraspKeys
@@ -156,7 +157,7 @@ def test_penetration_depth_of_a_pushed_hand(shadow, device):
         Rg = Rl[li] @ quat_to_matrix(shadow.geom_quat[g])
         c = Rl[li] @ shadow.geom_pos[g] + pl[li]
         s = shadow.geom_size[g]
-        if shadow.geom_type[g] == 0:
+        if shadow.geom_type[g] == GeomType.CAPSULE:
             z = min(c[2] + Rg[2, 2] * s[1], c[2] - Rg[2, 2] * s[1]) - s[0]
         else:
             z = c[2] - np.abs(Rg[2]) @ s

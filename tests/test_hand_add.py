@@ -11,9 +11,8 @@ import pytest
 
 from dgn_warp.cli import main
 from dgn_warp.errors import InputError
-from dgn_warp.hands import load_hand
+from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.hands.model import GeomType
 from dgn_warp.hands.onboard import FitShape, closing_sides, collapse_fixed, fit_primitive, onboard
 from dgn_warp.hands.urdf import read_urdf
 

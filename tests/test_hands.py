@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dgn_warp.errors import InputError
-from dgn_warp.hands import load_hand
+from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.generate import main as generate_main
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 
@@ -55,7 +55,7 @@ def test_contact_candidates_lie_on_finger_capsules(shadow):
     assert 0 not in set(shadow.contact_link.tolist()), "no candidates on the palm"
     for k in range(len(shadow.contact_link)):
         li = shadow.contact_link[k]
-        g = [i for i in range(len(shadow.geom_link)) if shadow.geom_link[i] == li and shadow.geom_type[i] == 0][0]
+        g = [i for i in range(len(shadow.geom_link)) if shadow.geom_link[i] == li and shadow.geom_type[i] == GeomType.CAPSULE][0]
         R = quat_to_matrix(shadow.geom_quat[g])
         local = R.T @ (shadow.contact_point[k] - shadow.geom_pos[g])
         r, h = shadow.geom_size[g][:2]

@@ -8,7 +8,7 @@ import trimesh
 
 from dgn_warp.contacts import grasp_contacts, grasp_q1, link_surface_samples
 from dgn_warp.grasps import ENERGY_TERMS, GraspSet
-from dgn_warp.hands import load_hand
+from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.kinematics import axis_angle_matrix, link_transforms, matrix_to_quat, quat_to_matrix
 from dgn_warp.metrics import format_table, joint_entropy, q1_epsilon, quality_table
 
@@ -201,7 +201,7 @@ def test_contacts_refined_on_flat_palm(hand):
     would leave the nearest sample ~1.5 mm off the curved sphere, outside the 1 mm threshold; the object-vertex
     candidate recovers the 0.5 mm gap."""
     g0 = 0  # the main palm box
-    assert hand.geom_link[g0] == 0 and hand.geom_type[g0] == 1
+    assert hand.geom_link[g0] == 0 and hand.geom_type[g0] == GeomType.BOX
     face_c = hand.geom_pos[g0] - np.array([0.0, hand.geom_size[g0][1], 0.0])  # box not rotated in the palm frame
     d = np.array([0.0, -1.0, 0.0])
     radius, gap = 0.03, 0.0005

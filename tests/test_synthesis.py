@@ -6,6 +6,7 @@ import trimesh
 
 from dgn_warp.annealing import AnnealingConfig
 from dgn_warp.config import SynthesisConfig
+from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 from dgn_warp.objects import load_object, sample_surface_points
 from dgn_warp.pose import grasp_poses, split_pose
@@ -22,7 +23,7 @@ def _hand_signed_distance(hand, joints, R0, p0, points):
         c = R[li] @ hand.geom_pos[g] + p[li]
         local = (points - c) @ Rg
         s = hand.geom_size[g]
-        if hand.geom_type[g] == 0:
+        if hand.geom_type[g] == GeomType.CAPSULE:
             z = np.clip(local[:, 2], -s[1], s[1])
             d = np.linalg.norm(local - np.stack([0 * z, 0 * z, z], 1), axis=1) - s[0]
         else:

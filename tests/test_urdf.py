@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 
 from dgn_warp.errors import InputError
-from dgn_warp.hands import load_hand
+from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.generate import main as generate_main
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.hands.model import GeomType
 from dgn_warp.hands.urdf import DEFAULT_MIMIC_TOLERANCE, read_urdf
 
 # A three-finger toy hand: a palm box facing -y, two fingers along +z that curl toward -y about x, and a thumb
