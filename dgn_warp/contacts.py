@@ -17,66 +17,11 @@ import numpy as np
 from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
 from dgn_warp.metrics import q1_epsilon
+from dgn_warp.sampling import primitive_area, primitive_points
 
 __all__ = ["link_surface_samples", "grasp_root_pose", "grasp_contacts", "grasp_q1"]
 
 _REFINE_WITHIN = 0.01  # [m] candidates this far outside the object are refined: about the palm samples' spacing
-
-
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    """n near-uniform unit vectors (n, 3); a lattice rather than random so samples are even and deterministic."""
-    i = np.arange(n) + 0.5
-    z = 1 - 2 * i / n
-    r = np.sqrt(np.maximum(0.0, 1 - z * z))
-    phi = np.pi * (3 - np.sqrt(5)) * i
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
-def _capsule_samples(radius: float, half_length: float, n: int) -> np.ndarray:
-    """n points (n, 3) [m] on a capsule along local z, split between cylinder and caps by area."""
-    a_cyl = 2 * np.pi * radius * 2 * half_length
-    a_cap = 4 * np.pi * radius ** 2
-    n_cyl = int(round(n * a_cyl / (a_cyl + a_cap)))
-    n_cap = max(n - n_cyl, 2)
-    s = _fibonacci_sphere(n_cap) * radius
-    s[:, 2] += np.where(s[:, 2] >= 0, half_length, -half_length)  # split the sphere into the two end caps
-    if n_cyl <= 0:
-        return s
-    # golden-angle spiral on the cylinder wall: even in both height and angle
-    i = np.arange(n_cyl) + 0.5
-    z = (2 * i / n_cyl - 1) * half_length
-    phi = np.pi * (3 - np.sqrt(5)) * i
-    c = np.stack([radius * np.cos(phi), radius * np.sin(phi), z], axis=1)
-    return np.concatenate([c, s])
-
-
-def _box_samples(half: np.ndarray, n: int) -> np.ndarray:
-    """About n points [m] on the surface of a box with half extents ``half`` (3,), grids per face by face area."""
-    half = np.asarray(half, dtype=np.float64)
-    faces = []  # (axis of the face normal, sign)
-    areas = []
-    for ax in range(3):
-        u, v = [a for a in range(3) if a != ax]
-        for sign in (-1.0, 1.0):
-            faces.append((ax, sign, u, v))
-            areas.append(4 * half[u] * half[v])
-    areas = np.asarray(areas)
-    out = []
-    for (ax, sign, u, v), area in zip(faces, areas):
-        m = max(1, int(round(n * area / max(areas.sum(), 1e-30))))
-        # a grid with square-ish cells, centred cells so the sample never sits on an edge twice
-        ratio = half[u] / max(half[v], 1e-12)
-        nu = max(1, int(round(np.sqrt(m * ratio))))
-        nv = max(1, int(round(m / nu)))
-        gu = (np.arange(nu) + 0.5) / nu * 2 - 1
-        gv = (np.arange(nv) + 0.5) / nv * 2 - 1
-        uu, vv = np.meshgrid(gu, gv, indexing="ij")
-        p = np.zeros((uu.size, 3))
-        p[:, ax] = sign * half[ax]
-        p[:, u] = uu.ravel() * half[u]
-        p[:, v] = vv.ravel() * half[v]
-        out.append(p)
-    return np.concatenate(out)
 
 
 def link_surface_samples(hand, samples_per_link: int = 200) -> tuple[np.ndarray, np.ndarray]:
@@ -89,22 +34,10 @@ def link_surface_samples(hand, samples_per_link: int = 200) -> tuple[np.ndarray,
     pts, links = [], []
     for link in np.unique(geom_link):
         gids = np.flatnonzero(geom_link == link)
-        areas = []
-        for g in gids:
-            t, s = int(hand.geom_type[g]), hand.geom_size[g]
-            if t == GeomType.BOX:
-                areas.append(8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2]))
-            else:
-                half = s[1] if t == GeomType.CAPSULE else 0.0
-                areas.append(4 * np.pi * s[0] ** 2 + 4 * np.pi * s[0] * half)
-        areas = np.asarray(areas)
+        areas = np.asarray([primitive_area(GeomType(int(hand.geom_type[g])), hand.geom_size[g]) for g in gids])
         for g, area in zip(gids, areas):
             n = max(8, int(round(samples_per_link * area / areas.sum())))
-            t, s = int(hand.geom_type[g]), hand.geom_size[g]
-            if t == GeomType.BOX:
-                local = _box_samples(s, n)
-            else:
-                local = _capsule_samples(s[0], s[1] if t == GeomType.CAPSULE else 0.0, n)
+            local = primitive_points(GeomType(int(hand.geom_type[g])), hand.geom_size[g], n)
             R = quat_to_matrix(hand.geom_quat[g])
             pts.append(local @ R.T + hand.geom_pos[g])
             links.append(np.full(len(local), link, dtype=np.int32))

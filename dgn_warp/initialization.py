@@ -15,6 +15,7 @@ from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 from dgn_warp.pose import pose_vectors
 from dgn_warp.random_streams import GraspKeys, Stream
+from dgn_warp.sampling import farthest_point_order
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -98,13 +99,13 @@ class PalmAnchors:
         """Anchors for grasps 0..count-1; ``seed`` seeds the hull sampling and the farthest-point start."""
         import trimesh
 
-        from dgn_warp.hands.generate import farthest_point_sampling
         from dgn_warp.objects import convex_hull_mesh
 
         rng = np.random.default_rng(seed)
         hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
         samples, face = trimesh.sample.sample_surface(hull, config.hull_samples, seed=int(rng.integers(2**31)))
-        order = farthest_point_sampling(samples, min(count, config.hull_samples), seed=int(rng.integers(2**31)))
+        start = int(np.random.default_rng(int(rng.integers(2**31))).integers(len(samples)))
+        order = farthest_point_order(samples, min(count, config.hull_samples), start=start)
         return cls(points=np.asarray(samples[order], dtype=np.float64),
                    normals=np.asarray(hull.face_normals[face[order]], dtype=np.float64),
                    hull_samples=int(config.hull_samples))

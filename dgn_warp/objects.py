@@ -51,6 +51,7 @@ import numpy as np
 from dgn_warp import demo_objects
 from dgn_warp.errors import InputError
 from dgn_warp.io_utils import atomic_path
+from dgn_warp.sampling import farthest_point_order
 
 log = logging.getLogger(__name__)
 
@@ -830,15 +831,6 @@ def sample_surface_points(obj: ObjectAsset, n: int, *, seed: int = 0, oversample
         raise InputError("oversample", f"must be a positive integer, got {oversample!r}")
     n, oversample = int(n), int(oversample)
     dense, _ = trimesh.sample.sample_surface(obj.trimesh, n * oversample, seed=seed)
-    return _farthest_points(np.asarray(dense, dtype=np.float64), n).astype(np.float32)
+    dense = np.asarray(dense, dtype=np.float64)
+    return dense[farthest_point_order(dense, n)].astype(np.float32)
 
-
-def _farthest_points(points: np.ndarray, n: int) -> np.ndarray:
-    """Greedy farthest-point subset of ``points`` (M, 3) of size n (M >= n), starting from points[0]."""
-    chosen = np.empty(n, dtype=np.int64)
-    chosen[0] = 0
-    nearest = np.sum((points - points[0]) ** 2, axis=1)  # squared distance to the chosen set
-    for i in range(1, n):
-        chosen[i] = int(np.argmax(nearest))
-        np.minimum(nearest, np.sum((points - points[chosen[i]]) ** 2, axis=1), out=nearest)
-    return points[chosen]

@@ -19,7 +19,8 @@ import numpy as np
 import warp as wp
 
 from dgn_warp.hands import GeomType, HandModel
-from dgn_warp.hands.kinematics import axis_angle_matrix, link_transforms, quat_to_matrix
+from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.sampling import primitive_grid
 
 
 # ------------------------------------------------------------------------------------------------ hand surface
@@ -34,16 +35,7 @@ def hand_surface_samples(hand: HandModel, spacing: float = 0.002) -> tuple[np.nd
     """
     links, pts, nrms = [], [], []
     for g in range(len(hand.geom_names)):
-        t = int(hand.geom_type[g])
-        size = np.asarray(hand.geom_size[g], dtype=np.float64)
-        if t == GeomType.CAPSULE:
-            p, n = _capsule_samples(size[0], size[1], spacing)
-        elif t == GeomType.BOX:
-            p, n = _box_samples(size, spacing)
-        elif t == GeomType.SPHERE:
-            p, n = _sphere_samples(size[0], spacing)
-        else:  # an unknown primitive contributes nothing rather than failing validation
-            continue
+        p, n = primitive_grid(GeomType(int(hand.geom_type[g])), hand.geom_size[g], spacing)
         R = quat_to_matrix(hand.geom_quat[g])
         pts.append(p @ R.T + hand.geom_pos[g])
         nrms.append(n @ R.T)
@@ -51,52 +43,6 @@ def hand_surface_samples(hand: HandModel, spacing: float = 0.002) -> tuple[np.nd
     if not pts:
         return np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3))
     return np.concatenate(links), np.concatenate(pts), np.concatenate(nrms)
-
-
-def _sphere_dirs(n: int) -> np.ndarray:
-    """``n`` near-uniform unit vectors (Fibonacci sphere)."""
-    i = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * i / n
-    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
-    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
-def _sphere_samples(radius: float, spacing: float):
-    n = max(int(np.ceil(4.0 * np.pi * radius * radius / spacing ** 2)), 8)
-    d = _sphere_dirs(n)
-    return d * radius, d
-
-
-def _capsule_samples(radius: float, half_length: float, spacing: float):
-    # two hemispheres (a sphere split at the equator) and a cylinder, axis along z
-    p_s, n_s = _sphere_samples(radius, spacing)
-    p_s = p_s + np.where(p_s[:, 2:3] >= 0.0, 1.0, -1.0) * np.array([0.0, 0.0, half_length])
-    n_around = max(int(np.ceil(2.0 * np.pi * radius / spacing)), 8)
-    n_along = max(int(np.ceil(2.0 * half_length / spacing)), 1) + 1
-    a = np.linspace(0.0, 2.0 * np.pi, n_around, endpoint=False)
-    z = np.linspace(-half_length, half_length, n_along)
-    A, Z = np.meshgrid(a, z, indexing="ij")
-    n_c = np.stack([np.cos(A), np.sin(A), np.zeros_like(A)], axis=-1).reshape(-1, 3)
-    p_c = n_c * radius + np.stack([np.zeros_like(Z), np.zeros_like(Z), Z], axis=-1).reshape(-1, 3)
-    return np.concatenate([p_s, p_c]), np.concatenate([n_s, n_c])
-
-
-def _box_samples(half: np.ndarray, spacing: float):
-    pts, nrms = [], []
-    for axis in range(3):
-        u, v = [k for k in range(3) if k != axis]
-        nu = max(int(np.ceil(2.0 * half[u] / spacing)), 1) + 1
-        nv = max(int(np.ceil(2.0 * half[v] / spacing)), 1) + 1
-        U, V = np.meshgrid(np.linspace(-half[u], half[u], nu), np.linspace(-half[v], half[v], nv), indexing="ij")
-        for sign in (-1.0, 1.0):
-            p = np.zeros((U.size, 3))
-            p[:, u], p[:, v], p[:, axis] = U.ravel(), V.ravel(), sign * half[axis]
-            n = np.zeros_like(p)
-            n[:, axis] = sign
-            pts.append(p)
-            nrms.append(n)
-    return np.concatenate(pts), np.concatenate(nrms)
 
 
 # ------------------------------------------------------------------------------------------------ pre-squeeze

@@ -23,6 +23,7 @@ import sys
 import numpy as np
 
 from dgn_warp.errors import InputError
+from dgn_warp.sampling import farthest_point_order
 
 from .kinematics import link_transforms, quat_to_matrix
 from .model import GeomType
@@ -61,20 +62,6 @@ def _box_surface(half, n):
                     pts.append(p)
                     nrm.append(nn)
     return np.array(pts), np.array(nrm)
-
-
-def farthest_point_sampling(points: np.ndarray, k: int, seed: int = 0) -> np.ndarray:
-    """Indices of k points spread by greedy farthest-point sampling, starting at a seeded random point."""
-    rng = np.random.default_rng(seed)
-    n = len(points)
-    k = min(k, n)
-    idx = np.empty(k, dtype=np.int64)
-    idx[0] = rng.integers(n)
-    d = np.linalg.norm(points - points[idx[0]], axis=1)
-    for i in range(1, k):
-        idx[i] = int(np.argmax(d))
-        d = np.minimum(d, np.linalg.norm(points - points[idx[i]], axis=1))
-    return idx
 
 
 def generate(kin: dict, spec: dict) -> dict:
@@ -144,7 +131,7 @@ def generate(kin: dict, spec: dict) -> dict:
         counts[i] += 1
     c_link, c_pt, c_n = [], [], []
     for (li, pts, nrm, _), c in zip(per_link, counts):
-        sel = farthest_point_sampling(pts, int(c), seed + li)
+        sel = farthest_point_order(pts, int(c), start=int(np.random.default_rng(seed + li).integers(len(pts))))
         c_link += [li] * len(sel)
         c_pt += pts[sel].tolist()
         c_n += nrm[sel].tolist()
