@@ -228,7 +228,7 @@ def _default_out(object_arg: str) -> str:
 def _check_out(path: str) -> str:
     """Refuse a bad output stage path before any work is done (the writer would refuse it only at the end)."""
     from dgn_warp.io_utils import check_writable
-    from dgn_warp.stages.writer import stage_format
+    from dgn_warp.stages.schema import stage_format
 
     stage_format(path)
     check_writable(path)
@@ -375,7 +375,7 @@ def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0):
 
 
 def _check_stage_input(stage: str) -> None:
-    from dgn_warp.stages.writer import stage_format
+    from dgn_warp.stages.schema import stage_format
 
     if not os.path.exists(stage):
         raise InputError(stage, "no such file")

@@ -1,7 +1,8 @@
 """The USD layer: grasp sets as USD stages that usdview shows and other tools read back.
 
-The contract (prim layout, attribute names, types, units) is ``stages/FORMAT.md``. ``pxr`` is imported only
-inside the functions, so importing this package is cheap.
+The contract (prim layout, attribute names, types, units) is ``stages/FORMAT.md``; its table of per-grasp arrays,
+the stage path formats and ``open_stage`` are in ``schema``, which both the writer and the reader import (neither
+imports the other; the checker builds on the reader). ``pxr`` is imported only inside the functions, so importing this package is cheap.
 """
 
 from .check import check_grasp_stage

@@ -7,30 +7,12 @@ reports them together with the viewer and metadata checks.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from dgn_warp.errors import InputError
 from dgn_warp.grasps import GraspSet
 
-from .writer import GRASP_ARRAYS, tf_reason
-
-
-def open_stage(path: str):
-    """(stage, None) or (None, reason). The stage is built on a private copy of the file's layer, so a layer another
-    stage of this process holds (possibly stale after an atomic rename) is never reused."""
-    from pxr import Sdf, Tf, Usd
-
-    if not os.path.isfile(path):
-        return None, "no such file"
-    try:
-        layer = Sdf.Layer.OpenAsAnonymous(path)
-    except Tf.ErrorException as e:
-        return None, f"not a USD stage ({tf_reason(e)})"
-    if layer is None:
-        return None, "not a USD stage"
-    return Usd.Stage.Open(layer), None
+from .schema import GRASP_ARRAYS, open_stage
 
 
 def _array(prim, name: str, type_name: str, problems: list[str]):

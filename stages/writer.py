@@ -15,57 +15,11 @@ from dgn_warp.errors import InputError
 from dgn_warp.grasps import ENERGY_TERMS, GraspSet
 from dgn_warp.io_utils import atomic_path
 
-FORMAT_VERSION = 1
-
-# Per-grasp arrays on /World/Grasps: (USD attribute, GraspSet field or "terms.<name>", USD type, numpy dtype,
-# values per grasp (0 = one scalar, -1 = J joints)). Reader, writer and checker all walk this one table.
-GRASP_ARRAYS = (
-    ("dgn:rootPosition", "root_position", "point3f[]", np.float32, 3),
-    ("dgn:rootOrientation", "root_orientation", "quatf[]", np.float32, 4),
-    ("dgn:jointPositions", "joint_positions", "float[]", np.float32, -1),
-    ("dgn:energy", "energy", "float[]", np.float32, 0),
-    *((f"dgn:{t}", f"terms.{t}", "float[]", np.float32, 0) for t in ENERGY_TERMS),
-    ("dgn:passedFilter", "passed_filter", "bool[]", np.bool_, 0),
-    ("dgn:simSuccess", "sim_success", "bool[]", np.bool_, 0),
-    ("dgn:simSuccessStrict", "sim_success_strict", "bool[]", np.bool_, 0),
-    ("dgn:objectDisplacement", "object_displacement", "float[]", np.float32, 0),
-    ("dgn:objectRotation", "object_rotation", "float[]", np.float32, 0),
-    ("dgn:maxPenetration", "max_penetration", "float[]", np.float32, 0),
-    ("dgn:q1", "q1", "float[]", np.float32, 0),
-    ("dgn:contactDistanceMax", "contact_distance_max", "float[]", np.float32, 0),
-)
-
-# What validation/evaluation computes; write_validation rewrites exactly these. contact_distance_max is left alone:
-# synthesis computes it, and a GraspSet rebuilt for validation may not carry it.
-VALIDATION_FIELDS = ("sim_success", "sim_success_strict", "object_displacement", "object_rotation",
-                     "max_penetration", "q1")
+from .schema import FORMAT_VERSION, GRASP_ARRAYS, VALIDATION_FIELDS, get_field, open_stage, stage_format, tf_reason
 
 OBJECT_COLOR = (0.62, 0.70, 0.80)  # light steel blue
 HAND_COLOR = (0.93, 0.76, 0.62)  # skin tone, so hand and object separate at a glance
 TIME_CODES_PER_SECOND = 2.0  # usdview playback: two grasps a second
-
-_FORMATS = {".usda": "usda", ".usdc": "usdc", ".usd": "usdc"}  # a new .usd is written as crate
-
-
-def stage_format(path: str) -> str:
-    """The USD file format ("usda" or "usdc") a stage path implies; InputError for other extensions."""
-    ext = os.path.splitext(str(path))[1].lower()
-    if ext not in _FORMATS:
-        raise InputError(path, "a grasp stage must end in .usda (text), .usdc or .usd (binary crate)")
-    return _FORMATS[ext]
-
-
-def get_field(grasps: GraspSet, field: str) -> np.ndarray:
-    if field.startswith("terms."):
-        return grasps.terms[field[len("terms."):]]
-    return getattr(grasps, field)
-
-
-def tf_reason(e: Exception) -> str:
-    """The human part of a Tf.ErrorException (its text is a multi-line C++ diagnostic ending in 'reason')."""
-    text = str(e).strip()
-    last = text.rstrip("'").rsplit(" : '", 1)
-    return " ".join((last[-1] if len(last) == 2 else text).split())
 
 
 def _check_grasps(grasps: GraspSet, hand) -> None:
@@ -277,8 +231,6 @@ def _file_format_on_disk(path: str) -> str:
 def write_validation(path: str, grasps: GraspSet) -> None:
     """Rewrite the validation arrays (``VALIDATION_FIELDS``: sim_*, max_penetration, q1) of the stage at ``path``
     from ``grasps`` (same grasps, same order), atomically; everything else in the stage is kept as it was."""
-    from .reader import open_stage  # here: reader imports this module
-
     fmt = stage_format(path)
     stage, why = open_stage(path)  # a private copy of the layer, never the registry's shared one
     if stage is None:
