@@ -69,7 +69,7 @@ class Annealer:
         self.contacts = wp.zeros((n, nc), dtype=int, device=dev)
         self.contacts_prop = wp.zeros((n, nc), dtype=int, device=dev)
         self.current_energy = wp.zeros(n, dtype=float, device=dev)
-        self.accepted = wp.zeros(n, dtype=int, device=dev)
+        self.accepted = wp.zeros(n, dtype=wp.bool, device=dev)
         self.resample_seed = wp.zeros(n, dtype=int, device=dev)
         self.accept_seed = wp.zeros(n, dtype=int, device=dev)
         self.step_counter = wp.zeros(1, dtype=int, device=dev)
@@ -104,19 +104,19 @@ class Annealer:
         n, D = self.pose.shape
         s_int, t_int = c.intervals()
         wp.launch(K.rmsprop_proposal, dim=(n, D), device=dev,
-                  inputs=[self.pose, self.grad, self.ema, self.step_counter, c.step_size, c.step_decay, s_int,
-                          c.rmsprop_mu, e.hand.joint_lower, e.hand.joint_upper, int(c.project_joint_limits)],
-                  outputs=[self.pose_prop])
+                  inputs=[self.pose, self.grad, self.step_counter, c.step_size, c.step_decay, s_int, c.rmsprop_mu,
+                          e.hand.joint_lower, e.hand.joint_upper, c.project_joint_limits],
+                  outputs=[self.ema, self.pose_prop])
         p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
         wp.launch(K.resample_contacts, dim=(n, c.n_contact), device=dev,
                   inputs=[self.contacts, self.step_counter, self.resample_seed, c.resample_probability, p_end, c.steps,
                           e.hand.cand_link.shape[0]], outputs=[self.contacts_prop])
         self._evaluate_proposal()
         wp.launch(K.metropolis_accept, dim=n, device=dev,
-                  inputs=[self.current_energy, e.energy, self.pose, self.pose_prop, self.grad, self.pose_prop.grad,
-                          self.contacts, self.contacts_prop, self.step_counter, self.accept_seed, c.temperature,
-                          c.temperature_decay, t_int], outputs=[self.accepted])
-        wp.launch(K.advance, dim=1, device=dev, inputs=[self.step_counter])
+                  inputs=[e.energy, self.pose_prop, self.pose_prop.grad, self.contacts_prop, self.step_counter,
+                          self.accept_seed, c.temperature, c.temperature_decay, t_int],
+                  outputs=[self.current_energy, self.pose, self.grad, self.contacts, self.accepted])
+        wp.launch(K.advance, dim=1, device=dev, outputs=[self.step_counter])
 
     def step(self) -> None:
         """One optimizer step. On CUDA the first call captures a graph that later calls replay."""

@@ -34,6 +34,7 @@ import time
 
 from dgn_warp.errors import InputError
 from dgn_warp.io_utils import atomic_write_text
+from dgn_warp.progress import progress_bar
 
 DEXGRASPNET_SCALES = (0.06, 0.08, 0.1, 0.12, 0.15)  # [m] the reference dataset's object scales
 MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb")  # those dgn_warp.objects reads
@@ -681,12 +682,10 @@ class _JobProgress:
     """A progress bar over jobs: grasps synthesized per second, kept and validated counts; tqdm adds the ETA."""
 
     def __init__(self, total: int, skipped: int, enabled: bool):
-        from tqdm.auto import tqdm
-
         self.t0 = time.perf_counter()
         self.grasps = self.kept = self.valid = self.failed = 0
         desc = f"dataset ({skipped} done before)" if skipped else "dataset"
-        self.bar = tqdm(total=total, desc=desc, unit="job", disable=not enabled, dynamic_ncols=True)
+        self.bar = progress_bar(total, desc, "job", enabled)
 
     def update(self, r: dict) -> None:
         if r["status"] == JobStatus.DONE.value:

@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 import warp as wp
 
+from dgn_warp.grasps import ENERGY_TERMS
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.kernels import energy as K
 from dgn_warp.kernels import fk, penetration
@@ -42,7 +43,7 @@ class ObjectArrays:
             from dgn_warp.objects import is_watertight
 
             winding = not is_watertight(vertices, faces)
-        self.winding = int(bool(winding))
+        self.winding = bool(winding)
         self.device = device
         self.points = wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=device)
         self.indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
@@ -55,8 +56,6 @@ class ObjectArrays:
 
 class GraspEnergy:
     """Buffers and launches for the energy of ``n_grasp`` poses with ``n_contact`` sampled contacts each."""
-
-    TERMS = ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")
 
     def __init__(self, hand: HandArrays, obj: ObjectArrays, n_grasp: int, n_contact: int = 4,
                  weights: EnergyWeights = EnergyWeights(), fused_penetration: bool = True):
@@ -174,7 +173,9 @@ class GraspEnergy:
             tape.record_func(backward, arrays=[self.E_pen, self.sphere_pos])
 
     def terms_numpy(self) -> dict[str, np.ndarray]:
-        return {t: getattr(self, t).numpy().copy() for t in self.TERMS}
+        """Every term of the last forward pass, name in ENERGY_TERMS -> (n_grasp,) (each term is the attribute of
+        its name)."""
+        return {t: getattr(self, t).numpy().copy() for t in ENERGY_TERMS}
 
     def penetration_depth(self) -> np.ndarray:
         """(n_grasp,) [m] max penetration of the last forward pass: object points in the hand, hand in the object."""

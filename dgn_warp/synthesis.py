@@ -18,6 +18,7 @@ from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
 from dgn_warp.initialization import PalmAnchors, initial_poses
 from dgn_warp.pose import grasps_from_poses
+from dgn_warp.progress import progress_bar
 from dgn_warp.random_streams import GraspKeys, Stream, job_key, job_stream_seed
 
 
@@ -28,12 +29,6 @@ class SynthesisResult:
     device: str
     contact_indices: np.ndarray  # (N, n_contact) int32, indices into the hand's contact candidates
     contact_points: np.ndarray  # (N, n_contact, 3) float32 [m], the final contact points in the object frame
-
-
-def _progress(total: int, desc: str, enabled: bool):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step", disable=not enabled, dynamic_ncols=True, leave=True)
 
 
 def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4) -> int:
@@ -113,7 +108,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         t_init += time.perf_counter() - t
         t = time.perf_counter()
         desc = f"synth {b0 // batch + 1}/{-(-n_total // batch)}" if n_total > batch else "synth"
-        with _progress(ac.steps, desc, progress) as bar:
+        with progress_bar(ac.steps, desc, "step", progress) as bar:
             for s in range(ac.steps):
                 opt.step()
                 if (s + 1) % readout == 0 or s + 1 == ac.steps:

@@ -71,6 +71,7 @@ import warp as wp
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import HandModel
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, wxyz_to_matrix
+from dgn_warp.progress import progress_bar
 from dgn_warp.validation_scene import SceneParams, build_model, hand_surface_samples, presqueeze_targets_batched
 
 log = logging.getLogger(__name__)
@@ -256,7 +257,7 @@ def validate_grasps(hand: HandModel, obj, grasps: GraspSet, *, config: Validatio
         return out
     kind, worlds = resolve_solver(config, device, len(idx))
     runner = _Runner(hand, vertices, faces, object_parts, config, device, kind=kind, world_count=worlds)
-    bar = _progress(len(idx), progress)
+    bar = progress_bar(len(idx), "validate", "grasp", progress)
     try:
         for sub in runner.chunks(idx):  # indices into todo
             res = runner.run(R_root[sub], pos[todo[sub]], clean.joint_positions[sub].astype(np.float64))
@@ -286,12 +287,6 @@ class RunResult:
 
 
 # ------------------------------------------------------------------------------------------------ internals
-
-
-def _progress(total: int, enabled: bool):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc="validate", unit="grasp", disable=not enabled, dynamic_ncols=True, leave=True)
 
 
 def _surface_points(obj, n: int) -> np.ndarray:
@@ -331,7 +326,7 @@ class _Runner:
         self.mesh = wp.Mesh(points=self.obj_points, indices=self.obj_indices, support_winding_number=True)
         self.obj_radius = float(np.linalg.norm(vertices, axis=1).max())
         from dgn_warp.objects import is_watertight  # sign test of the object distance: face normals when closed,
-        self.winding = int(not is_watertight(vertices, faces))  # else the winding number
+        self.winding = not is_watertight(vertices, faces)  # else the winding number
 
         model, layout = build_model(hand, parts, config.scene_params(), self.world_count, device=device)
         self.model, self.layout = model, layout

@@ -1,10 +1,14 @@
 """One step of the annealing optimizer, as kernels that read the step counter from device memory.
 
 The schedule (step size and temperature) is evaluated on the device from ``step[0]``, so a whole optimizer step
-can be captured once in a CUDA graph and replayed.
+can be captured once in a CUDA graph and replayed. Parameters are inputs first, then outputs; an array a kernel
+updates in place is an output. Nothing here is differentiated (the gradient comes from the energy's tape), so the
+module compiles no adjoints.
 """
 
 import warp as wp
+
+wp.set_module_options({"enable_backward": False})
 
 from .fk import POSE_JOINTS
 
@@ -13,15 +17,15 @@ from .fk import POSE_JOINTS
 def rmsprop_proposal(
     pose: wp.array2d[float],  # (n_grasp, D) current pose
     grad: wp.array2d[float],  # (n_grasp, D) dE/dpose at the current pose
-    ema: wp.array2d[float],  # (n_grasp, D) running mean of squared gradients, updated in place
     step: wp.array[int],  # (1,) step counter
     step_size: float,  # initial step size (per normalized unit)
     step_decay: float,
     step_interval: int,  # steps between decays
     mu: float,  # weight of the newest squared gradient
-    lower: wp.array[float],  # (J,) [rad] joint limits; joints are projected onto them when `project` is 1
+    lower: wp.array[float],  # (J,) [rad] joint limits; joints are projected onto them when `project` is set
     upper: wp.array[float],
-    project: int,
+    project: bool,
+    ema: wp.array2d[float],  # in/out (n_grasp, D) running mean of squared gradients, updated in place
     proposal: wp.array2d[float],  # out (n_grasp, D)
 ):
     g, d = wp.tid()
@@ -30,7 +34,7 @@ def rmsprop_proposal(
     e = mu * gr * gr + (1.0 - mu) * ema[g, d]
     ema[g, d] = e
     x = pose[g, d] - lr * gr / (wp.sqrt(e) + 1.0e-6)
-    if project != 0 and d >= POSE_JOINTS:
+    if project and d >= POSE_JOINTS:
         x = wp.clamp(x, lower[d - POSE_JOINTS], upper[d - POSE_JOINTS])
     proposal[g, d] = x
 
@@ -59,20 +63,20 @@ def resample_contacts(
 
 @wp.kernel
 def metropolis_accept(
-    energy: wp.array[float],  # (n_grasp,) current energy, updated
     energy_prop: wp.array[float],  # (n_grasp,) proposal energy
-    pose: wp.array2d[float],  # (n_grasp, D) updated
-    pose_prop: wp.array2d[float],
-    grad: wp.array2d[float],  # (n_grasp, D) updated
-    grad_prop: wp.array2d[float],
-    contacts: wp.array2d[int],  # (n_grasp, n_contact) updated
-    contacts_prop: wp.array2d[int],
+    pose_prop: wp.array2d[float],  # (n_grasp, D)
+    grad_prop: wp.array2d[float],  # (n_grasp, D)
+    contacts_prop: wp.array2d[int],  # (n_grasp, n_contact)
     step: wp.array[int],
     grasp_seed: wp.array[int],  # (n_grasp,) each grasp's own seed for this stream
     temperature: float,  # initial temperature
     temperature_decay: float,
     temperature_interval: int,
-    accepted: wp.array[int],  # out (n_grasp,) 1 where the proposal was taken
+    energy: wp.array[float],  # in/out (n_grasp,) current energy
+    pose: wp.array2d[float],  # in/out (n_grasp, D)
+    grad: wp.array2d[float],  # in/out (n_grasp, D)
+    contacts: wp.array2d[int],  # in/out (n_grasp, n_contact)
+    accepted: wp.array[wp.bool],  # out (n_grasp,) where the proposal was taken
 ):
     g = wp.tid()
     T = temperature * wp.pow(temperature_decay, float(step[0] // temperature_interval))
@@ -89,11 +93,11 @@ def metropolis_accept(
             grad[g, d] = grad_prop[g, d]
         for i in range(contacts.shape[1]):
             contacts[g, i] = contacts_prop[g, i]
-        accepted[g] = 1
+        accepted[g] = True
     else:
-        accepted[g] = 0
+        accepted[g] = False
 
 
 @wp.kernel
-def advance(step: wp.array[int]):
+def advance(step: wp.array[int]):  # in/out (1,)
     step[0] = step[0] + 1

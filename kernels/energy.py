@@ -31,7 +31,7 @@ def contact_terms(
     cand_link: wp.array[int],  # (K,)
     cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
     max_dist: float,  # [m] query radius for the object's closest point
-    winding: int,  # 1: winding-number sign (open meshes), 0: face-normal sign
+    winding: bool,  # winding-number sign (open meshes), else face-normal sign
     contact_pos: wp.array2d[wp.vec3],  # out (n_grasp, n_contact) [m]
     contact_dist: wp.array2d[float],  # out (n_grasp, n_contact) [m] signed
     force_sum: wp.array[wp.vec3],  # out (n_grasp,) sum of unit normals
@@ -89,7 +89,7 @@ def sphere_penetration(
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,  # [m] query radius for buried spheres
-    winding: int,
+    winding: bool,
     e_pen: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, s = wp.tid()
@@ -248,7 +248,7 @@ def sphere_penetration_fused(
     lower: wp.vec3,
     upper: wp.vec3,
     max_dist: float,
-    winding: int,
+    winding: bool,
     e_pen: wp.array[float],  # out (n_grasp,), accumulated
     d_pos: wp.array2d[wp.vec3],  # out (n_grasp, S) dE/d sphere_pos
 ):

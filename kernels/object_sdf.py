@@ -1,27 +1,31 @@
 """The object's signed distance (negative inside) and outward normal, on a ``wp.Mesh``.
 
 Two ways to get the sign, chosen per object by the ``winding`` flag:
-- ``winding = 1``: the generalized winding number, robust for open or non-watertight meshes (the mesh must be
+- ``winding`` set: the generalized winding number, robust for open or non-watertight meshes (the mesh must be
   built with ``support_winding_number=True``); about 15x slower per query on CPU.
-- ``winding = 0``: the closest face's normal, exact for closed, consistently oriented meshes.
+- ``winding`` clear: the closest face's normal, exact for closed, consistently oriented meshes.
 ``ObjectArrays`` picks the normal test for watertight meshes and the winding number otherwise.
 
 The distance is differentiable in the query point: the closest point is held fixed, so d(distance)/dx is the unit
-direction away from the surface.
+direction away from the surface. The ``wp.func``s are compiled, adjoints included, into the modules of the kernels
+that call them (``kernels/energy.py``); this module's own kernel, ``object_sdf_points``, is never differentiated, so
+the module compiles no adjoints.
 """
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.func
-def closest_point(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: int):
-    if winding != 0:
+def closest_point(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: bool):
+    if winding:
         return wp.mesh_query_point_sign_winding_number(mesh, x, max_dist, 2.0, 0.5)
     return wp.mesh_query_point_sign_normal(mesh, x, max_dist)
 
 
 @wp.func
-def object_sdf(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: int):
+def object_sdf(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: bool):
     """Signed distance [m] and outward unit normal at the closest surface point; ``(max_dist, 0)`` if none."""
     q = closest_point(mesh, x, max_dist, winding)
     d = max_dist
@@ -43,7 +47,7 @@ def object_sdf_points(
     mesh: wp.uint64,
     points: wp.array[wp.vec3],  # (P,) [m] object frame
     max_dist: float,
-    winding: int,
+    winding: bool,
     distance: wp.array[float],  # out (P,) [m], negative inside
     normal: wp.array[wp.vec3],  # out (P,) outward unit normal
 ):
@@ -55,7 +59,7 @@ def object_sdf_points(
 
 @wp.func
 def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3, reach: float,
-                       winding: int):
+                       winding: bool):
     """How deep [m] a sphere of ``radius`` at ``x`` reaches into the object (0 when clear).
 
     Bounded closest-point queries keep this cheap for the hundreds of hand spheres per grasp. A sphere with no
@@ -68,7 +72,7 @@ def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec
 
 @wp.func
 def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3,
-                            reach: float, winding: int):
+                            reach: float, winding: bool):
     """``object_penetration`` and its gradient with respect to ``x`` (the closest point held fixed)."""
     pen = float(0.0)
     grad = wp.vec3(0.0)

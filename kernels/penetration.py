@@ -1,6 +1,9 @@
-"""Penetration depth queries for filtering and validation (not differentiated)."""
+"""Penetration depth queries for filtering and validation (not differentiated, so the module compiles no
+adjoints)."""
 
 import warp as wp
+
+wp.set_module_options({"enable_backward": False})
 
 from .geometry import sd_geom
 from .object_sdf import object_penetration
@@ -33,7 +36,7 @@ def sphere_depth(
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,
-    winding: int,
+    winding: bool,
     depth: wp.array[float],  # out (n_grasp,) [m], max over spheres of (radius - object distance); init to 0
 ):
     g, s = wp.tid()

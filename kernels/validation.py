@@ -1,7 +1,10 @@
 """Kernels of the physics validation (``dgn_warp.validation``): per-world set-up and end-of-run measurements on a
-Newton model of identical worlds (``bodies_per_world`` bodies each, the object at local body ``object_body``)."""
+Newton model of identical worlds (``bodies_per_world`` bodies each, the object at local body ``object_body``).
+Nothing here is differentiated, so the module compiles no adjoints."""
 
 import warp as wp
+
+wp.set_module_options({"enable_backward": False})
 
 from .object_sdf import object_sdf
 
@@ -29,7 +32,7 @@ def hand_object_distance(
     sample_point: wp.array[wp.vec3],  # (P,) [m] in that body's frame
     mesh: wp.uint64,  # the object mesh, object frame (winding-number sign)
     max_dist: float,  # [m] query radius; farther counts as max_dist
-    winding: int,  # sign test: 1 winding number (open meshes), 0 face normals (closed meshes)
+    winding: bool,  # sign test: winding number (open meshes), else face normals (closed meshes)
     distance: wp.array[float],  # out (W,) [m], min signed distance (negative: inside); init to max_dist
 ):
     """Smallest signed distance from the hand's surface samples to the object, per world: the hand still touches

@@ -129,7 +129,7 @@ def test_object_sdf_sign_on_open_mesh(device):
     assert not open_mesh.is_watertight
     pts = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, 0.01], [0.2, 0.0, 0.0], [0.0, 0.0, -0.3]], np.float32)
     obj = ObjectArrays(open_mesh.vertices, open_mesh.faces, pts[:1], device)
-    assert obj.winding == 1, "an open mesh must get the winding-number sign"
+    assert obj.winding, "an open mesh must get the winding-number sign"
     d = wp.zeros(len(pts), dtype=float, device=device)
     nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
     wp.launch(object_sdf_points, dim=len(pts), device=device,
