@@ -9,6 +9,7 @@ The public API (each name has this one import path)::
     dgn.write_grasp_stage("grasps.usda", result.grasps, hand=hand, object_vertices=obj.vertices,
                           object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
     grasps, object_info = dgn.read_grasp_stage("grasps.usda")
+    checked = dgn.validate_grasps(hand, obj, result.grasps, config=dgn.ValidationConfig(), device="cpu")
 
 Kernels and ``wp.func``s for use from other Warp code live in :mod:`dgn_warp.kernels`; the batched energy with
 preallocated buffers is :class:`dgn_warp.GraspEnergy`.
@@ -38,6 +39,8 @@ _EXPORTS = {
     "GraspEnergy": "dgn_warp.energy",
     "synthesize": "dgn_warp.synthesis",
     "SynthesisResult": "dgn_warp.synthesis",
+    "ValidationConfig": "dgn_warp.validation",
+    "validate_grasps": "dgn_warp.validation",
     "DatasetConfig": "dgn_warp.dataset",
     "RunnerConfig": "dgn_warp.dataset",
     "build_dataset": "dgn_warp.dataset",

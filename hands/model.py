@@ -7,6 +7,8 @@ A :class:`HandModel` is plain numpy data, independent of any device. Conventions
 - A link's world transform is ``X_parent * X_offset * T(joint_pos) * R(joint_axis, q) * T(-joint_pos)``; links without
   a joint have ``link_joint == -1`` and are rigidly attached.
 - Lengths are metres, angles radians.
+- A model is immutable, its arrays included (they are read-only): ``load_hand`` caches models, so a change made
+  through one caller's model would reach every later caller.
 """
 
 from __future__ import annotations
@@ -33,6 +35,17 @@ class VisualMesh:
     name: str
     vertices: np.ndarray  # (V, 3) [m], in the link frame
     faces: np.ndarray  # (F, 3) int
+
+    def __post_init__(self):
+        _freeze_arrays(self)
+
+
+def _freeze_arrays(instance) -> None:
+    """Make every numpy array field of a dataclass instance read-only."""
+    for field in dataclasses.fields(instance):
+        value = getattr(instance, field.name)
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -73,6 +86,9 @@ class HandModel:
     source: str = ""  # where the kinematics came from (file path or package resource)
     # (follower joint, leader joint, ratio, tolerance [rad]): |q_f - ratio * q_l| <= tolerance (tendon couplings)
     couplings: tuple[tuple[int, int, float, float], ...] = ()
+
+    def __post_init__(self):
+        _freeze_arrays(self)
 
     @property
     def num_links(self) -> int:
