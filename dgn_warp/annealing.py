@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from dgn_warp.energy import GraspEnergy
-from dgn_warp.kernels import annealing as K
+from dgn_warp.kernels import annealing as annealing_kernels
 from dgn_warp.pose import pose_dim
 from dgn_warp.random_streams import GraspKeys, Stream
 
@@ -103,20 +103,20 @@ class Annealer:
         c, e, dev = self.config, self.energy, self.energy.device
         n, D = self.pose.shape
         s_int, t_int = c.intervals()
-        wp.launch(K.rmsprop_proposal, dim=(n, D), device=dev,
+        wp.launch(annealing_kernels.rmsprop_proposal, dim=(n, D), device=dev,
                   inputs=[self.pose, self.grad, self.step_counter, c.step_size, c.step_decay, s_int, c.rmsprop_mu,
                           e.hand.joint_lower, e.hand.joint_upper, c.project_joint_limits],
                   outputs=[self.ema, self.pose_prop])
         p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
-        wp.launch(K.resample_contacts, dim=(n, c.n_contact), device=dev,
+        wp.launch(annealing_kernels.resample_contacts, dim=(n, c.n_contact), device=dev,
                   inputs=[self.contacts, self.step_counter, self.resample_seed, c.resample_probability, p_end, c.steps,
                           e.hand.cand_link.shape[0]], outputs=[self.contacts_prop])
         self._evaluate_proposal()
-        wp.launch(K.metropolis_accept, dim=n, device=dev,
+        wp.launch(annealing_kernels.metropolis_accept, dim=n, device=dev,
                   inputs=[e.energy, self.pose_prop, self.pose_prop.grad, self.contacts_prop, self.step_counter,
                           self.accept_seed, c.temperature, c.temperature_decay, t_int],
                   outputs=[self.current_energy, self.pose, self.grad, self.contacts, self.accepted])
-        wp.launch(K.advance, dim=1, device=dev, outputs=[self.step_counter])
+        wp.launch(annealing_kernels.advance, dim=1, device=dev, outputs=[self.step_counter])
 
     def step(self) -> None:
         """One optimizer step. On CUDA the first call captures a graph that later calls replay."""

@@ -14,7 +14,7 @@ import warp as wp
 
 from dgn_warp.grasps import ENERGY_TERMS
 from dgn_warp.hand_arrays import HandArrays
-from dgn_warp.kernels import energy as K
+from dgn_warp.kernels import energy as energy_kernels
 from dgn_warp.kernels import fk, penetration
 
 
@@ -111,34 +111,35 @@ class GraspEnergy:
                   outputs=[self.geom_rot, self.geom_pos])
         wp.launch(fk.points_on_links, dim=(n, h.sphere_radius.shape[0]), device=dev,
                   inputs=[self.link_rot, self.link_pos, h.sphere_link, h.sphere_center], outputs=[self.sphere_pos])
-        wp.launch(K.contact_terms, dim=(n, self.n_contact), device=dev,
+        wp.launch(energy_kernels.contact_terms, dim=(n, self.n_contact), device=dev,
                   inputs=[self.obj.mesh.id, self.link_rot, self.link_pos, contact_idx, h.cand_link, h.cand_point,
                           self.max_dist, self.obj.winding],
                   outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum, self.E_dis])
-        wp.launch(K.force_closure, dim=n, device=dev, inputs=[self.force_sum, self.torque_sum], outputs=[self.E_fc])
+        wp.launch(energy_kernels.force_closure, dim=n, device=dev, inputs=[self.force_sum, self.torque_sum],
+                  outputs=[self.E_fc])
         if self.fused_penetration:
             self._reverse_penetration_fused(tape)
         else:
-            wp.launch(K.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
+            wp.launch(energy_kernels.reverse_penetration, dim=(n, self.obj.surface_points.shape[0]), device=dev,
                       inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
                               self.obj.surface_points], outputs=[self.E_pen])
         if self.fused_penetration:
             self._sphere_penetration_fused(tape)
         else:
-            wp.launch(K.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
+            wp.launch(energy_kernels.sphere_penetration, dim=(n, h.sphere_radius.shape[0]), device=dev,
                       inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
                               self.bury_reach, self.obj.winding], outputs=[self.E_pen])
         if h.sphere_pairs.shape[0] > 0:
-            wp.launch(K.self_penetration, dim=(n, h.sphere_pairs.shape[0]), device=dev,
+            wp.launch(energy_kernels.self_penetration, dim=(n, h.sphere_pairs.shape[0]), device=dev,
                       inputs=[self.sphere_pos, h.sphere_radius, h.sphere_pairs], outputs=[self.E_spen])
-        wp.launch(K.joint_limits, dim=(n, h.joint_lower.shape[0]), device=dev,
+        wp.launch(energy_kernels.joint_limits, dim=(n, h.joint_lower.shape[0]), device=dev,
                   inputs=[pose, h.joint_lower, h.joint_upper], outputs=[self.E_joints])
         if h.coupling_ratio.shape[0] > 0:
-            wp.launch(K.joint_couplings, dim=(n, h.coupling_ratio.shape[0]), device=dev,
+            wp.launch(energy_kernels.joint_couplings, dim=(n, h.coupling_ratio.shape[0]), device=dev,
                       inputs=[pose, h.coupling_follower, h.coupling_leader, h.coupling_ratio, h.coupling_tolerance],
                       outputs=[self.E_joints])
         w = self.weights
-        wp.launch(K.weighted_sum, dim=n, device=dev,
+        wp.launch(energy_kernels.weighted_sum, dim=n, device=dev,
                   inputs=[self.E_fc, self.E_dis, self.E_pen, self.E_spen, self.E_joints,
                           w.fc, w.dis, w.pen, w.spen, w.joints], outputs=[self.energy])
         return self.energy
@@ -146,13 +147,13 @@ class GraspEnergy:
     def _reverse_penetration_fused(self, tape: wp.Tape | None) -> None:
         h, n, dev = self.hand, self.n_grasp, self.device
         G = h.geom_type.shape[0]
-        wp.launch(K.reverse_penetration_fused, dim=(n, G), device=dev,
+        wp.launch(energy_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
                   inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, h.geom_bound,
                           self.obj.surface_points], outputs=[self.E_pen, self.pen_d_rot, self.pen_d_pos],
                   record_tape=False)  # its gradient is recorded below as a function
         if tape is not None:
             def backward():
-                wp.launch(K.reverse_penetration_adjoint, dim=(n, G), device=dev,
+                wp.launch(energy_kernels.reverse_penetration_adjoint, dim=(n, G), device=dev,
                           inputs=[self.E_pen.grad, self.pen_d_rot, self.pen_d_pos],
                           outputs=[self.geom_rot.grad, self.geom_pos.grad])
 
@@ -161,13 +162,13 @@ class GraspEnergy:
     def _sphere_penetration_fused(self, tape: wp.Tape | None) -> None:
         h, n, dev = self.hand, self.n_grasp, self.device
         S = h.sphere_radius.shape[0]
-        wp.launch(K.sphere_penetration_fused, dim=(n, S), device=dev,
+        wp.launch(energy_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
                   inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
                           self.bury_reach, self.obj.winding], outputs=[self.E_pen, self.sphere_d_pos],
                   record_tape=False)
         if tape is not None:
             def backward():
-                wp.launch(K.sphere_penetration_adjoint, dim=(n, S), device=dev,
+                wp.launch(energy_kernels.sphere_penetration_adjoint, dim=(n, S), device=dev,
                           inputs=[self.E_pen.grad, self.sphere_d_pos], outputs=[self.sphere_pos.grad])
 
             tape.record_func(backward, arrays=[self.E_pen, self.sphere_pos])

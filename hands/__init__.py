@@ -1,5 +1,7 @@
 """Hand descriptions as data.
 
+Installed as ``dgn_warp.hands``: pyproject.toml's ``package-dir`` maps this folder (``hands/``) there.
+
 A hand is a JSON spec (``hands/<name>/hand.json``) that points at an MJCF for its kinematics and collision
 primitives, and carries a canonical open pose, the palm frame and the *generated* contact candidates and
 self-penetration spheres (see :mod:`dgn_warp.hands.generate`). Built-in hands: ``shadow`` and, with their optional

@@ -1,5 +1,8 @@
 """Warp kernels and ``wp.func``s of dgn-warp. Nothing here launches anything: orchestration lives in ``dgn_warp``.
 
+Installed as ``dgn_warp.kernels``: pyproject.toml's ``package-dir`` maps this folder (``kernels/``) there, so import
+it by that name, after ``pip install -e .``.
+
 Modules:
     geometry      rotations (6D, axis-angle) and primitive signed distances
     fk            batched forward kinematics: pose vectors -> link frames
