@@ -8,9 +8,9 @@ module compiles no adjoints.
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from .fk import POSE_JOINTS
+
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel

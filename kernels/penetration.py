@@ -3,10 +3,10 @@ adjoints)."""
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from .geometry import sd_geom
 from .object_sdf import object_penetration
+
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel

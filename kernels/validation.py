@@ -4,9 +4,9 @@ Nothing here is differentiated, so the module compiles no adjoints."""
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from .object_sdf import object_sdf
+
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel

@@ -1,5 +1,6 @@
-"""The schema of a grasp stage, which the writer, the reader and the checker share: the per-grasp array table,
-the file formats a stage path may have, and how a stage file is opened (the contract is ``stages/FORMAT.md``).
+"""The schema of a grasp stage, which the writer and the reader share (the checker through the reader): the
+per-grasp array table, the file formats a stage path may have, and how a stage file is opened (the contract is
+``stages/FORMAT.md``).
 
 ``pxr`` is imported only inside the functions, so importing this module stays cheap.
 """
