@@ -11,9 +11,11 @@ import math
 
 import numpy as np
 
-from dgn_warp.hands import HandModel
+from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
+from dgn_warp.pose import pose_vectors
 from dgn_warp.random_streams import GraspKeys, Stream
+from dgn_warp.sampling import farthest_point_order
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -40,12 +42,12 @@ def hand_reach(hand: HandModel) -> float:
         c = R[li] @ hand.geom_pos[g] + p[li]
         Rg = R[li] @ quat_to_matrix(hand.geom_quat[g])
         s = hand.geom_size[g]
-        if hand.geom_type[g] == 0:  # capsule: ends of the axis plus radius
+        if hand.geom_type[g] == GeomType.CAPSULE:  # ends of the axis plus radius
             ends = [c + Rg[:, 2] * s[1], c - Rg[:, 2] * s[1]]
             ext = max(float((e - hand.palm_center) @ hand.palm_normal) for e in ends) + s[0]
-        elif hand.geom_type[g] == 1:
+        elif hand.geom_type[g] == GeomType.BOX:
             ext = float((c - hand.palm_center) @ hand.palm_normal) + float(np.abs(Rg.T @ hand.palm_normal) @ s)
-        else:
+        else:  # sphere
             ext = float((c - hand.palm_center) @ hand.palm_normal) + s[0]
         reach = max(reach, ext)
     return reach
@@ -97,13 +99,13 @@ class PalmAnchors:
         """Anchors for grasps 0..count-1; ``seed`` seeds the hull sampling and the farthest-point start."""
         import trimesh
 
-        from dgn_warp.hands.generate import farthest_point_sampling
         from dgn_warp.objects import convex_hull_mesh
 
         rng = np.random.default_rng(seed)
         hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
         samples, face = trimesh.sample.sample_surface(hull, config.hull_samples, seed=int(rng.integers(2**31)))
-        order = farthest_point_sampling(samples, min(count, config.hull_samples), seed=int(rng.integers(2**31)))
+        start = int(np.random.default_rng(int(rng.integers(2**31))).integers(len(samples)))
+        order = farthest_point_order(samples, min(count, config.hull_samples), start=start)
         return cls(points=np.asarray(samples[order], dtype=np.float64),
                    normals=np.asarray(hull.face_normals[face[order]], dtype=np.float64),
                    hull_samples=int(config.hull_samples))
@@ -148,16 +150,5 @@ def initial_poses(hand: HandModel, anchors: PalmAnchors, keys: GraspKeys,
     jitter = np.clip(z[:, 3:], -2, 2)  # truncate the normal at two sigma
     joints = np.clip(hand.canonical_joints + jitter * sigma, lo, hi)
 
-    pose = np.concatenate([root, R[:, :, 0], R[:, :, 1], joints], axis=1)
-    return pose.astype(np.float32)
+    return pose_vectors(root, R, joints)
 
-
-def pose_to_root(pose: np.ndarray):
-    """Root position (N,3) [m], rotation matrices (N,3,3) and joints (N,J) from pose vectors (N, 9+J)."""
-    pose = np.asarray(pose, dtype=np.float64)
-    a, b = pose[:, 3:6], pose[:, 6:9]
-    c0 = a / np.linalg.norm(a, axis=1, keepdims=True)
-    b = b - np.sum(c0 * b, axis=1, keepdims=True) * c0
-    c1 = b / np.linalg.norm(b, axis=1, keepdims=True)
-    c2 = np.cross(c0, c1)
-    return pose[:, :3], np.stack([c0, c1, c2], axis=2), pose[:, 9:]

@@ -13,11 +13,12 @@ from dgn_warp.annealing import Annealer, AnnealingConfig
 from dgn_warp.config import SynthesisConfig
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.filter import passes_filter
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
-from dgn_warp.hands.kinematics import matrix_to_wxyz
-from dgn_warp.initialization import PalmAnchors, initial_poses, pose_to_root
+from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.pose import grasps_from_poses
+from dgn_warp.progress import progress_bar
 from dgn_warp.random_streams import GraspKeys, Stream, job_key, job_stream_seed
 
 
@@ -28,30 +29,6 @@ class SynthesisResult:
     device: str
     contact_indices: np.ndarray  # (N, n_contact) int32, indices into the hand's contact candidates
     contact_points: np.ndarray  # (N, n_contact, 3) float32 [m], the final contact points in the object frame
-
-
-def _progress(total: int, desc: str, enabled: bool):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step", disable=not enabled, dynamic_ncols=True, leave=True)
-
-
-def poses_to_grasps(hand: HandModel, pose: np.ndarray, energy: np.ndarray, terms: dict[str, np.ndarray],
-                    passed: np.ndarray, contact_distance_max: np.ndarray,
-                    penetration: np.ndarray | None = None) -> GraspSet:
-    root, R, joints = pose_to_root(pose)
-    return GraspSet(
-        hand=hand.name,
-        joint_names=hand.joint_names,
-        root_position=root.astype(np.float32),
-        root_orientation=matrix_to_wxyz(R).astype(np.float32),
-        joint_positions=joints.astype(np.float32),
-        energy=energy.astype(np.float32),
-        terms={k: terms[k].astype(np.float32) for k in ENERGY_TERMS},
-        passed_filter=passed.astype(bool),
-        contact_distance_max=contact_distance_max.astype(np.float32),
-        max_penetration=None if penetration is None else penetration.astype(np.float32),
-    )
 
 
 def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4) -> int:
@@ -131,7 +108,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         t_init += time.perf_counter() - t
         t = time.perf_counter()
         desc = f"synth {b0 // batch + 1}/{-(-n_total // batch)}" if n_total > batch else "synth"
-        with _progress(ac.steps, desc, progress) as bar:
+        with progress_bar(ac.steps, desc, "step", progress) as bar:
             for s in range(ac.steps):
                 opt.step()
                 if (s + 1) % readout == 0 or s + 1 == ac.steps:
@@ -151,7 +128,7 @@ def synthesize(hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig()
         # copies: on the CPU .numpy() is a view of buffers the next batch overwrites
         contact_idx.append(opt.contacts.numpy().copy())
         contact_pts.append(energy.contact_pos.numpy().copy())
-        results.append(poses_to_grasps(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
+        results.append(grasps_from_poses(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
         t_eval += time.perf_counter() - t
     timings.update(init=t_init, optimize=t_opt, evaluate=t_eval)
     grasps = GraspSet.concatenate(results)

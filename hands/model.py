@@ -7,6 +7,8 @@ A :class:`HandModel` is plain numpy data, independent of any device. Conventions
 - A link's world transform is ``X_parent * X_offset * T(joint_pos) * R(joint_axis, q) * T(-joint_pos)``; links without
   a joint have ``link_joint == -1`` and are rigidly attached.
 - Lengths are metres, angles radians.
+- A model is immutable, its arrays included (they are read-only): ``load_hand`` caches models, so a change made
+  through one caller's model would reach every later caller.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 
 class GeomType(enum.IntEnum):
-    """Collision primitive types. Values are shared with the Warp kernels."""
+    """Collision primitive types, of host code and kernels alike (Warp compiles a member in a kernel to its value)."""
 
     CAPSULE = 0  # size = (radius, half_length, 0): axis along the geom's local z
     BOX = 1  # size = half extents (x, y, z)
@@ -33,6 +35,17 @@ class VisualMesh:
     name: str
     vertices: np.ndarray  # (V, 3) [m], in the link frame
     faces: np.ndarray  # (F, 3) int
+
+    def __post_init__(self):
+        _freeze_arrays(self)
+
+
+def _freeze_arrays(instance) -> None:
+    """Make every numpy array field of a dataclass instance read-only."""
+    for field in dataclasses.fields(instance):
+        value = getattr(instance, field.name)
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -74,6 +87,9 @@ class HandModel:
     # (follower joint, leader joint, ratio, tolerance [rad]): |q_f - ratio * q_l| <= tolerance (tendon couplings)
     couplings: tuple[tuple[int, int, float, float], ...] = ()
 
+    def __post_init__(self):
+        _freeze_arrays(self)
+
     @property
     def num_links(self) -> int:
         return len(self.link_names)
@@ -81,11 +97,6 @@ class HandModel:
     @property
     def num_joints(self) -> int:
         return len(self.joint_names)
-
-    @property
-    def pose_dim(self) -> int:
-        """Length of a hand pose vector: 3 translation + 6D rotation + J joint angles."""
-        return 9 + self.num_joints
 
     def link_depth(self) -> np.ndarray:
         depth = np.zeros(self.num_links, dtype=np.int32)

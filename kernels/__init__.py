@@ -1,5 +1,8 @@
 """Warp kernels and ``wp.func``s of dgn-warp. Nothing here launches anything: orchestration lives in ``dgn_warp``.
 
+Installed as ``dgn_warp.kernels``: pyproject.toml's ``package-dir`` maps this folder (``kernels/``) there, so import
+it by that name, after ``pip install -e .``.
+
 Modules:
     geometry      rotations (6D, axis-angle) and primitive signed distances
     fk            batched forward kinematics: pose vectors -> link frames
@@ -9,5 +12,6 @@ Modules:
     penetration   non-differentiable depth queries used by the filter and validation
 
 Array conventions: the batch (grasps) is the leading dimension; lengths are metres, angles radians. A hand pose
-vector is ``(3 translation [m], 6D rotation (first two columns of R), J joint angles [rad])``.
+vector is ``(3 translation [m], 6D rotation (first two columns of R), J joint angles [rad])``; its layout is
+``dgn_warp.pose``, whose constants the kernels index it with.
 """

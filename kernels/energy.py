@@ -15,7 +15,10 @@ Terms (one value per grasp, shape (n_grasp,)):
 
 import warp as wp
 
-from .geometry import GEOM_BOX, GEOM_CAPSULE, sd_geom
+from dgn_warp.hands import GeomType
+
+from .fk import POSE_JOINTS
+from .geometry import sd_geom
 from .object_sdf import object_penetration, object_penetration_grad, object_sdf
 
 
@@ -28,7 +31,7 @@ def contact_terms(
     cand_link: wp.array[int],  # (K,)
     cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
     max_dist: float,  # [m] query radius for the object's closest point
-    winding: int,  # 1: winding-number sign (open meshes), 0: face-normal sign
+    winding: bool,  # winding-number sign (open meshes), else face-normal sign
     contact_pos: wp.array2d[wp.vec3],  # out (n_grasp, n_contact) [m]
     contact_dist: wp.array2d[float],  # out (n_grasp, n_contact) [m] signed
     force_sum: wp.array[wp.vec3],  # out (n_grasp,) sum of unit normals
@@ -86,7 +89,7 @@ def sphere_penetration(
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,  # [m] query radius for buried spheres
-    winding: int,
+    winding: bool,
     e_pen: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, s = wp.tid()
@@ -118,7 +121,7 @@ def joint_limits(
     e_joints: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, j = wp.tid()
-    q = pose[g, 9 + j]
+    q = pose[g, POSE_JOINTS + j]
     v = wp.max(q - upper[j], 0.0) + wp.max(lower[j] - q, 0.0)
     if v > 0.0:
         wp.atomic_add(e_joints, g, v)
@@ -134,7 +137,7 @@ def joint_couplings(
     e_joints: wp.array[float],  # out (n_grasp,), accumulated
 ):
     g, c = wp.tid()
-    err = wp.abs(pose[g, 9 + follower[c]] - ratio[c] * pose[g, 9 + leader[c]]) - tolerance[c]
+    err = wp.abs(pose[g, POSE_JOINTS + follower[c]] - ratio[c] * pose[g, POSE_JOINTS + leader[c]]) - tolerance[c]
     if err > 0.0:
         wp.atomic_add(e_joints, g, err)
 
@@ -161,14 +164,14 @@ def weighted_sum(
 @wp.func
 def sd_geom_grad(kind: int, p: wp.vec3, size: wp.vec3) -> wp.vec3:
     """Gradient of ``sd_geom`` with respect to the point, in the geom frame (valid where the point is inside)."""
-    if kind == GEOM_CAPSULE:
+    if kind == GeomType.CAPSULE:
         z = wp.clamp(p[2], -size[1], size[1])
         r = p - wp.vec3(0.0, 0.0, z)
         length = wp.length(r)
         if length > 1.0e-9:
             return r / length
         return wp.vec3(1.0, 0.0, 0.0)
-    if kind == GEOM_BOX:
+    if kind == GeomType.BOX:
         # inside a box the distance is to the nearest face: the gradient is that face's normal
         q = wp.vec3(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
         if q[0] >= q[1] and q[0] >= q[2]:
@@ -245,7 +248,7 @@ def sphere_penetration_fused(
     lower: wp.vec3,
     upper: wp.vec3,
     max_dist: float,
-    winding: int,
+    winding: bool,
     e_pen: wp.array[float],  # out (n_grasp,), accumulated
     d_pos: wp.array2d[wp.vec3],  # out (n_grasp, S) dE/d sphere_pos
 ):

@@ -8,7 +8,9 @@ from warp.autograd import gradcheck
 
 from dgn_warp.energy import GraspEnergy, ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
+from dgn_warp.hands import GeomType
 from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.pose import JOINTS_START
 from dgn_warp.random_streams import GraspKeys
 from dgn_warp.kernels.object_sdf import object_sdf_points
 
@@ -30,7 +32,7 @@ def _poses(shadow, mesh, n, pull_in):
     pose = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(n))).astype(np.float64)
     pose[:, :3] *= pull_in
     rng = np.random.default_rng(0)
-    pose[:, 9:] += rng.normal(size=(n, shadow.num_joints)) * 0.4  # some limits and couplings violated
+    pose[:, JOINTS_START:] += rng.normal(size=(n, shadow.num_joints)) * 0.4  # some limits and couplings violated
     return pose.astype(np.float32)
 
 
@@ -127,7 +129,7 @@ def test_object_sdf_sign_on_open_mesh(device):
     assert not open_mesh.is_watertight
     pts = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, 0.01], [0.2, 0.0, 0.0], [0.0, 0.0, -0.3]], np.float32)
     obj = ObjectArrays(open_mesh.vertices, open_mesh.faces, pts[:1], device)
-    assert obj.winding == 1, "an open mesh must get the winding-number sign"
+    assert obj.winding, "an open mesh must get the winding-number sign"
     d = wp.zeros(len(pts), dtype=float, device=device)
     nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
     wp.launch(object_sdf_points, dim=len(pts), device=device,
@@ -155,7 +157,7 @@ def test_penetration_depth_of_a_pushed_hand(shadow, device):
         Rg = Rl[li] @ quat_to_matrix(shadow.geom_quat[g])
         c = Rl[li] @ shadow.geom_pos[g] + pl[li]
         s = shadow.geom_size[g]
-        if shadow.geom_type[g] == 0:
+        if shadow.geom_type[g] == GeomType.CAPSULE:
             z = min(c[2] + Rg[2, 2] * s[1], c[2] - Rg[2, 2] * s[1]) - s[0]
         else:
             z = c[2] - np.abs(Rg[2]) @ s

@@ -6,10 +6,10 @@ import trimesh
 
 from dgn_warp.annealing import AnnealingConfig
 from dgn_warp.config import SynthesisConfig
-from dgn_warp.evaluation import grasps_to_poses
+from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.initialization import pose_to_root
 from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.pose import grasp_poses, split_pose
 from dgn_warp.synthesis import synthesize
 
 
@@ -23,7 +23,7 @@ def _hand_signed_distance(hand, joints, R0, p0, points):
         c = R[li] @ hand.geom_pos[g] + p[li]
         local = (points - c) @ Rg
         s = hand.geom_size[g]
-        if hand.geom_type[g] == 0:
+        if hand.geom_type[g] == GeomType.CAPSULE:
             z = np.clip(local[:, 2], -s[1], s[1])
             d = np.linalg.norm(local - np.stack([0 * z, 0 * z, z], 1), axis=1) - s[0]
         else:
@@ -48,8 +48,7 @@ def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device)
 
     mesh = trimesh.Trimesh(obj.vertices, obj.faces)
     surface = sample_surface_points(obj, 2000, seed=5)
-    pose = grasps_to_poses(g)
-    root, R, joints = pose_to_root(pose)
+    root, R, joints = split_pose(grasp_poses(g))
     for i in kept:
         # contact points: recomputed from the candidates with numpy FK, then measured with trimesh
         Rl, pl = link_transforms(shadow, joints[i], R[i], root[i])
