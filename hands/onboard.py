@@ -132,28 +132,22 @@ def collapse_fixed(kin: dict) -> dict:
         g_link[g] = new_index[int(target[li])]
     out["geom_link"] = g_link.astype(np.int32)
     out["geom_pos"], out["geom_quat"] = g_pos, g_quat
-    visuals = []
-    for v in kin["visual_refs"]:
-        li = int(v["link"])
-        R, p = T_R[li], T_p[li]
-        v = dict(v)
-        v["pos"] = R @ np.asarray(v["pos"], dtype=np.float64) + p
-        v["quat"] = quat_mul_wxyz(_xyzw_to_wxyz(matrix_to_quat(R)), np.asarray(v["quat"], dtype=np.float64))
-        v["link"] = new_index[int(target[li])]
-        visuals.append(v)
-    out["visual_refs"] = visuals
-    for key in ("mesh_collision_refs",):
-        if key in kin:
-            refs = []
-            for v in kin[key]:
-                li = int(v["link"])
-                R, p = T_R[li], T_p[li]
-                v = dict(v)
-                v["pos"] = R @ np.asarray(v["pos"], dtype=np.float64) + p
-                v["quat"] = quat_mul_wxyz(_xyzw_to_wxyz(matrix_to_quat(R)), np.asarray(v["quat"], dtype=np.float64))
-                v["link"] = new_index[int(target[li])]
-                refs.append(v)
-            out[key] = refs
+
+    def moved(refs):  # mesh references re-expressed in the frame of the link they merge into
+        out_refs = []
+        for v in refs:
+            li = int(v["link"])
+            R, p = T_R[li], T_p[li]
+            v = dict(v)
+            v["pos"] = R @ np.asarray(v["pos"], dtype=np.float64) + p
+            v["quat"] = quat_mul_wxyz(_xyzw_to_wxyz(matrix_to_quat(R)), np.asarray(v["quat"], dtype=np.float64))
+            v["link"] = new_index[int(target[li])]
+            out_refs.append(v)
+        return out_refs
+
+    out["visual_refs"] = moved(kin["visual_refs"])
+    if "mesh_collision_refs" in kin:
+        out["mesh_collision_refs"] = moved(kin["mesh_collision_refs"])
     out["merged_into"] = {names[i]: names[int(target[i])] for i in range(L) if target[i] != i}
     return out
 
