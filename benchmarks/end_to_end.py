@@ -3,10 +3,13 @@
     python benchmarks/end_to_end.py --device cuda --num 16384 --steps 3000
     python benchmarks/end_to_end.py --device cpu --num 64 --steps 3000 --objects mug,bottle
 
-Prints one table, one row per object: device; batch size; grasp-steps/s; synthesis s; validation s; validated
-grasps/s; world-steps/s (simulated worlds x solver substeps per second of validation); validated grasps/s (grasps that pass strict validation per second of synthesis + filter + validation); strict success % of
-the filter-passing grasps; peak GPU memory. The cold kernel compile is timed separately (first, before any row),
-so the rows measure warm runs. Validation runs on the filter-passing grasps only, as the pipeline does.
+The pipeline as the CLI runs it (``dgn_warp.pipeline``: Synthesizer, then Validator with Q1). Prints one table,
+one row per object: batch size; grasp-steps/s; synthesis s; filter %; validation s; Q1 s; world-steps/s
+(simulated worlds x solver substeps per second of validation); validated grasps/s (grasps that pass strict
+validation per second of synthesis + filter + validation + Q1); strict and paper success % of the filter-passing
+grasps; mean Q1 of the strict successes; peak GPU memory; device bytes per grasp. The cold kernel compile is timed
+separately (first, before any row), so the rows measure warm runs. Validation runs on the filter-passing grasps
+only, as the pipeline does.
 """
 
 from __future__ import annotations
@@ -38,7 +41,9 @@ def main() -> None:
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import load_object
-    from dgn_warp.synthesis import synthesize
+    from dgn_warp.pipeline.synthesizer import Synthesizer
+    from dgn_warp.pipeline.validator import Validator
+    from dgn_warp.validation import ValidationConfig
     from dgn_warp.warmup import compile_kernels
 
     device = wp.get_device(a.device)
@@ -46,24 +51,21 @@ def main() -> None:
     compile_kernels(device)
     compile_s = time.perf_counter() - t
     hand = load_hand("shadow", visuals=False)
+    vcfg = ValidationConfig(worlds_per_batch=a.worlds_per_batch)
     name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
     print(f"device: {name}   kernel load/compile: {compile_s:.1f} s   grasps: {a.num}   steps: {a.steps}")
     # warm-up: a tiny run per code path, so compilation and graph capture are not timed below
     obj0 = load_object(a.objects.split(",")[0])
-    warm = synthesize(hand, obj0, SynthesisConfig(num_grasps=8, annealing=AnnealingConfig(steps=4)), device=device,
-                      progress=False)
+    warm = Synthesizer(hand, obj0, SynthesisConfig(num_grasps=8, annealing=AnnealingConfig(steps=4)),
+                       device=device).run(progress=False)
     if not a.no_validate:
-        from dgn_warp.validation import ValidationConfig, validate_grasps
-
-        vcfg = ValidationConfig(worlds_per_batch=a.worlds_per_batch)
-
         t = time.perf_counter()
-        validate_grasps(hand, obj0, warm.grasps.subset(np.arange(2)), device=device, progress=False,
-                        config=vcfg)
+        Validator(hand, obj0, vcfg, device=device).validate(warm.grasps.subset(np.arange(2)), progress=False)
         print(f"validation warm-up (Newton compile on first use): {time.perf_counter() - t:.1f} s")
 
     hdr = (f"{'object':>8} {'batch':>7} {'grasp-steps/s':>14} {'synth s':>8} {'filter %':>9} {'valid. s':>9} "
-           f"{'world-steps/s':>14} {'validated/s':>12} {'strict %':>9} {'paper %':>8} {'peak GPU MB':>12} {'B/grasp':>8}")
+           f"{'Q1 s':>6} {'world-steps/s':>14} {'validated/s':>12} {'strict %':>9} {'paper %':>8} {'Q1 strict':>9} "
+           f"{'peak GPU MB':>12} {'B/grasp':>8}")
     print(hdr)
     for name_obj in a.objects.split(","):
         obj = load_object(name_obj)
@@ -72,35 +74,39 @@ def main() -> None:
         cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
                               annealing=AnnealingConfig(steps=a.steps))
         t0 = time.perf_counter()
-        res = synthesize(hand, obj, cfg, device=device, progress=False)
+        res = Synthesizer(hand, obj, cfg, device=device).run(progress=False)
         synth_s = time.perf_counter() - t0
         g = res.grasps
         passed = np.flatnonzero(g.passed_filter)
         if a.max_validate is not None:
             passed = passed[: a.max_validate]
-        val_s = 0.0
-        strict = paper = float("nan")
+        val_s = q1_s = 0.0
+        strict = paper = q1_strict = float("nan")
         n_valid = 0
         world_steps = float("nan")
         if not a.no_validate and len(passed):
             t1 = time.perf_counter()
-            v = validate_grasps(hand, obj, g, device=device, progress=False, config=vcfg,
-                                mask=np.isin(np.arange(len(g)), passed))
-            val_s = time.perf_counter() - t1
+            checked = Validator(hand, obj, vcfg, device=device).validate(g, mask=np.isin(np.arange(len(g)), passed),
+                                                                         progress=False)
+            val_s = time.perf_counter() - t1 - checked.timings["q1"]  # Q1 is its own column
+            q1_s = checked.timings["q1"]
+            v = checked.grasps
             n_valid = int(v.sim_success_strict[passed].sum())
             strict = 100.0 * n_valid / len(passed)
             paper = 100.0 * float(v.sim_success[passed].mean())
+            if n_valid:
+                q1_strict = float(np.mean(v.q1[passed][v.sim_success_strict[passed]]))
             # simulated (grasp, direction) worlds x solver substeps each; penetrating grasps are not simulated
-            n_sim = int(np.isfinite(v.object_displacement[passed]).sum())
+            n_sim = int(checked.simulated.sum())
             world_steps = n_sim * 6 * (vcfg.settle_steps + vcfg.steps) * vcfg.substeps / max(val_s, 1e-9)
         frac = len(passed) / max(len(g), 1)
         scale = (len(g) * frac) / max(len(passed), 1)  # validated share extrapolates when --max-validate caps it
-        per_s = (n_valid * scale) / (synth_s + val_s * scale) if not a.no_validate else float("nan")
+        per_s = (n_valid * scale) / (synth_s + (val_s + q1_s) * scale) if not a.no_validate else float("nan")
         peak = wp.get_mempool_used_mem_high(device) / 2**20 if device.is_cuda else float("nan")
-        batch = a.batch_size or (int(res.timings.get("batch", len(g))))
-        print(f"{name_obj:>8} {batch:>7} {len(g) * a.steps / res.timings['optimize']:>14.0f} "
-                    f"{synth_s:>8.1f} {100 * g.passed_filter.mean():>9.1f} {val_s:>9.1f} {world_steps:>14.0f} {per_s:>12.2f} "
-                    f"{strict:>9.1f} {paper:>8.1f} {peak:>12.0f} {int(res.timings['bytes_per_grasp']):>8}", flush=True)
+        print(f"{name_obj:>8} {res.batch_size:>7} {len(g) * a.steps / res.timings['optimize']:>14.0f} "
+              f"{synth_s:>8.1f} {100 * g.passed_filter.mean():>9.1f} {val_s:>9.1f} {q1_s:>6.1f} {world_steps:>14.0f} "
+              f"{per_s:>12.2f} {strict:>9.1f} {paper:>8.1f} {q1_strict:>9.3f} {peak:>12.0f} "
+              f"{res.bytes_per_grasp:>8}", flush=True)
 
 
 if __name__ == "__main__":

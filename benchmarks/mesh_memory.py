@@ -39,7 +39,7 @@ def child(path: str) -> None:
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import load_object
     from dgn_warp.stages import write_grasp_stage
-    from dgn_warp.synthesis import synthesize
+    from dgn_warp.pipeline.synthesizer import synthesize
 
     init_warp()
     hand = load_hand("shadow")

@@ -88,7 +88,7 @@ def main() -> None:
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.hands import load_hand
     from dgn_warp.metrics import failure_breakdown
-    from dgn_warp.synthesis import synthesize
+    from dgn_warp.pipeline.synthesizer import synthesize
 
     names = [n for item in a.objects.split(",") for n in (THIN_SHAPES if item == "thin" else (item,))]
     hand = load_hand("shadow", visuals=False)

@@ -38,7 +38,8 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.hands import load_hand
-    from dgn_warp.validation import ValidationConfig, validate_grasps
+    from dgn_warp.pipeline.validator import validate_grasps
+    from dgn_warp.validation import ValidationConfig
 
     device = wp.get_device(a.device)
     if a.stage:
@@ -53,7 +54,7 @@ def main() -> None:
         from dgn_warp.annealing import AnnealingConfig
         from dgn_warp.config import SynthesisConfig
         from dgn_warp.objects import load_object
-        from dgn_warp.synthesis import synthesize
+        from dgn_warp.pipeline.synthesizer import synthesize
 
         hand = load_hand("shadow", visuals=False)
         obj = load_object(a.object)

@@ -5,11 +5,15 @@ The public API (each name has this one import path)::
     import dgn_warp as dgn
     hand = dgn.load_hand("shadow")
     obj = dgn.load_object("mug", scale=0.1)            # or a mesh file path
-    result = dgn.synthesize(hand, obj, dgn.SynthesisConfig(num_grasps=64), device="cpu")
-    dgn.write_grasp_stage("grasps.usda", result.grasps, hand=hand, object_vertices=obj.vertices,
+    synth = dgn.Synthesizer(hand, obj, dgn.SynthesisConfig(num_grasps=64), device="cpu")   # buffers, graph
+    result = synth.run()                                  # SynthesisResult: .grasps (a GraspSet), .timings [s]
+    validator = dgn.Validator(hand, obj, dgn.ValidationConfig(), device="cpu")  # object arrays, Newton models
+    checked = validator.validate(result.grasps, mask=result.grasps.passed_filter)  # ValidationResult, Q1 too
+    dgn.write_grasp_stage("grasps.usda", checked.grasps, hand=hand, object_vertices=obj.vertices,
                           object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
     grasps, object_info = dgn.read_grasp_stage("grasps.usda")
-    checked = dgn.validate_grasps(hand, obj, result.grasps, config=dgn.ValidationConfig(), device="cpu")
+
+``dgn.synthesize(hand, obj, config)`` and ``dgn.validate_grasps(hand, obj, grasps)`` are the one-shot forms.
 
 Kernels and ``wp.func``s for use from other Warp code live in :mod:`dgn_warp.kernels`; the batched energy with
 preallocated buffers is :class:`dgn_warp.GraspEnergy`.
@@ -37,10 +41,14 @@ _EXPORTS = {
     "EnergyWeights": "dgn_warp.energy",
     "FilterConfig": "dgn_warp.filter",
     "GraspEnergy": "dgn_warp.energy",
-    "synthesize": "dgn_warp.synthesis",
-    "SynthesisResult": "dgn_warp.synthesis",
+    "Synthesizer": "dgn_warp.pipeline.synthesizer",
+    "SynthesisResult": "dgn_warp.pipeline.synthesizer",
+    "synthesize": "dgn_warp.pipeline.synthesizer",
     "ValidationConfig": "dgn_warp.validation",
-    "validate_grasps": "dgn_warp.validation",
+    "ValidationProtocol": "dgn_warp.validation",
+    "Validator": "dgn_warp.pipeline.validator",
+    "ValidationResult": "dgn_warp.pipeline.validator",
+    "validate_grasps": "dgn_warp.pipeline.validator",
     "DatasetConfig": "dgn_warp.dataset",
     "RunnerConfig": "dgn_warp.dataset",
     "build_dataset": "dgn_warp.dataset",

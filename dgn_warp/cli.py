@@ -273,8 +273,8 @@ def cmd_synth(a) -> int:
     from dgn_warp.devices import resolve_device
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import load_object
+    from dgn_warp.pipeline.synthesizer import Synthesizer
     from dgn_warp.stages import write_grasp_stage
-    from dgn_warp.synthesis import synthesize
     from dgn_warp.warmup import compile_kernels, kernels_cached
 
     t_start = time.perf_counter()
@@ -292,7 +292,7 @@ def cmd_synth(a) -> int:
         _notice(f"compiling kernels, first run only ({device})")
     compile_kernels(device)
     t_compile = time.perf_counter() - t
-    result = synthesize(hand, obj, cfg, device=device, progress=not a.quiet)
+    result = Synthesizer(hand, obj, cfg, device=device).run(progress=not a.quiet)
     g = result.grasps
     passed = g.passed_filter
     n_pass = int(passed.sum())
@@ -302,7 +302,7 @@ def cmd_synth(a) -> int:
         t = time.perf_counter()
         vconfig = _protocol_config(a.protocol or "dexgraspnet")
         if n_pass:
-            g = _validate_and_score(hand, obj, g, passed, device, progress=not a.quiet, config=vconfig)
+            g = _validate(hand, obj, g, passed, device, progress=not a.quiet, config=vconfig).grasps
         t_validate = time.perf_counter() - t
         validation_rows = _validation_rows(g, passed, "passed the filter", t_validate, vconfig)
     if a.keep == "passed" and n_pass == 0:
@@ -315,7 +315,7 @@ def cmd_synth(a) -> int:
     t_total = time.perf_counter() - t_start
     sel = passed if n_pass else np.ones(len(g), bool)
     which = "passed" if n_pass else "all"
-    tm = result.timings
+    tm = result.timings  # [s]
     rows = [
         ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
         ("device", str(result.device)),
@@ -393,25 +393,22 @@ def _validation_rows(g, mask, selected_as: str, seconds: float, config) -> list[
     ]
 
 
-def _validate_and_score(hand, obj, grasps, mask, device, progress=True, mu=1.0, config=None):
-    """Newton validation (``config``: a ValidationConfig, default the reference's) and Q1 for the grasps in
-    ``mask``; returns the updated GraspSet."""
+def _validate(hand, obj, grasps, mask, device, config, progress=True, mu=1.0):
+    """The pipeline's validation and Q1 (``mu``: its friction coefficient) of the grasps in ``mask``, under
+    ``config`` (a ValidationConfig); says so first when Newton's kernels will be compiled. Returns the
+    ValidationResult."""
     import numpy as np
 
-    from dgn_warp.contacts import grasp_q1
-    from dgn_warp.validation import ValidationConfig, ValidationSolver, resolve_solver, validate_grasps
+    from dgn_warp.pipeline.validator import Validator
+    from dgn_warp.validation import ValidationSolver
     from dgn_warp.warmup import packages_cached
 
-    config = ValidationConfig() if config is None else config
-    kind, _ = resolve_solver(config, device, int(np.sum(mask)))
+    validator = Validator(hand, obj, config, device=device, q1_friction=mu)
+    kind = validator.solver_for(int(np.sum(mask)))
     packages = ("newton", "mujoco_warp") if kind is ValidationSolver.MUJOCO_WARP else ("newton",)
     if not packages_cached(packages):
         _notice("compiling Newton's kernels, first run only (up to a minute)")
-    out = validate_grasps(hand, obj, grasps, config=config, device=device, progress=progress, mask=mask)
-    idx = np.flatnonzero(mask)
-    if len(idx):
-        out.q1[idx] = grasp_q1(hand, out.subset(idx), obj.trimesh, mu=mu)
-    return out
+    return validator.validate(grasps, mask=mask, progress=progress)
 
 
 def _is_dataset_folder(path: str) -> bool:
@@ -509,7 +506,7 @@ def cmd_validate(a) -> int:
             return 0
     t = time.perf_counter()
     config = _protocol_config(a.protocol)
-    out = _validate_and_score(hand, obj, grasps, mask, device, progress=not a.quiet, mu=a.mu, config=config)
+    out = _validate(hand, obj, grasps, mask, device, config, progress=not a.quiet, mu=a.mu).grasps
     dt = time.perf_counter() - t
     write_validation(a.stage, out, protocol=config.protocol.value)
     print(_fmt_table([*_validation_rows(out, mask, selected_as, dt, config), ("stage", a.stage)]))
@@ -519,9 +516,9 @@ def cmd_validate(a) -> int:
 def cmd_eval(a) -> int:
     import numpy as np
 
-    from dgn_warp.contacts import grasp_q1
     from dgn_warp.io_utils import check_writable
     from dgn_warp.metrics import failure_breakdown, format_breakdown, format_table, quality_table
+    from dgn_warp.pipeline.validator import with_q1
     from dgn_warp.render import render_contact_sheet
 
     if _is_dataset_folder(a.stage):
@@ -533,9 +530,8 @@ def cmd_eval(a) -> int:
     check_writable(sheet)
     grasps, hand, obj, info = _stage_inputs(a.stage, a.hand, with_info=True)
     # Q1 where validation has not stored it, for the grasps the table reports on (passed or validated)
-    want = np.flatnonzero((grasps.passed_filter | np.isfinite(grasps.object_displacement)) & ~np.isfinite(grasps.q1))
-    if len(want):
-        grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=a.mu)
+    want = (grasps.passed_filter | np.isfinite(grasps.object_displacement)) & ~np.isfinite(grasps.q1)
+    grasps = with_q1(hand, obj, grasps, want, friction=a.mu)
     print(format_table(quality_table(grasps, hand)))
     if np.isfinite(grasps.object_displacement).any():
         print(f"validation protocol: {_protocol_note(info['validation_protocol'])}")

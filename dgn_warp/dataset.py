@@ -372,8 +372,8 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.objects import load_object
+    from dgn_warp.pipeline.synthesizer import Synthesizer
     from dgn_warp.stages import write_grasp_stage
-    from dgn_warp.synthesis import synthesize
 
     hand = _hand(config.hand)
     _compiled(device)
@@ -381,20 +381,17 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
     cfg = SynthesisConfig(num_grasps=config.grasps, batch_size=config.batch_size, seed=config.seed,
                           annealing=AnnealingConfig(steps=config.steps))
     t = time.perf_counter()
-    result = synthesize(hand, obj, cfg, device=wp.get_device(device), progress=False, code=job.object_code)
+    result = Synthesizer(hand, obj, cfg, device=wp.get_device(device), code=job.object_code).run(progress=False)
     t_synth = time.perf_counter() - t
     grasps = result.grasps
     passed = np.asarray(grasps.passed_filter, dtype=bool)
     counts = {"grasps": len(grasps), "kept": int(passed.sum()), "validated_paper": None, "validated_strict": None}
     t = time.perf_counter()
     if config.validate:
-        from dgn_warp.contacts import grasp_q1
-        from dgn_warp.validation import validate_grasps
+        from dgn_warp.pipeline.validator import Validator
 
-        grasps = validate_grasps(hand, obj, grasps, device=wp.get_device(device), progress=False, mask=passed)
-        idx = np.flatnonzero(passed)
-        if len(idx):
-            grasps.q1[idx] = grasp_q1(hand, grasps.subset(idx), obj.trimesh)
+        grasps = Validator(hand, obj, device=wp.get_device(device)).validate(grasps, mask=passed,
+                                                                              progress=False).grasps
         counts["validated_paper"] = int(grasps.sim_success[passed].sum())
         counts["validated_strict"] = int(grasps.sim_success_strict[passed].sum())
     t_validate = time.perf_counter() - t
@@ -807,10 +804,10 @@ def evaluate_dataset(out: str, *, sheets: bool = True, sheet_count: int = 12, mu
     object (``out/sheets/<object>.png``, its best grasps at its largest scale). Returns (rows, sheet paths)."""
     import numpy as np
 
-    from dgn_warp.contacts import grasp_q1
     from dgn_warp.grasps import GraspSet
     from dgn_warp.metrics import quality_row
     from dgn_warp.objects import object_from_arrays
+    from dgn_warp.pipeline.validator import with_q1
     from dgn_warp.render import render_contact_sheet
     from dgn_warp.stages import read_grasp_stage
 
@@ -824,9 +821,7 @@ def evaluate_dataset(out: str, *, sheets: bool = True, sheet_count: int = 12, mu
         hand = hand if hand is not None and hand.name == grasps.hand else _hand(r["settings"]["hand"])
         obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
                                  source=info["object_source"])
-        want = np.flatnonzero(grasps.passed_filter & ~np.isfinite(grasps.q1))
-        if len(want):
-            grasps.q1[want] = grasp_q1(hand, grasps.subset(want), obj.trimesh, mu=mu)
+        grasps = with_q1(hand, obj, grasps, grasps.passed_filter & ~np.isfinite(grasps.q1), friction=mu)
         per_object.setdefault(r["object"], []).append((grasps, obj))
     rows, paths = [], []
     everything = []

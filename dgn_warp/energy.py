@@ -16,6 +16,7 @@ from dgn_warp.grasps import ENERGY_TERMS
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.kernels import energy as energy_kernels
 from dgn_warp.kernels import fk, penetration
+from dgn_warp.object_arrays import ObjectArrays
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -27,31 +28,6 @@ class EnergyWeights:
     pen: float = 100.0
     spen: float = 10.0
     joints: float = 1.0
-
-
-class ObjectArrays:
-    """The object on a device: a ``wp.Mesh`` and its surface samples.
-
-    ``winding`` selects the sign test of the signed distance: None picks the fast face-normal test for watertight
-    meshes and the winding number (robust to holes) otherwise.
-    """
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None,
-                 winding: bool | None = None):
-        device = wp.get_device(device)
-        if winding is None:
-            from dgn_warp.objects import is_watertight
-
-            winding = not is_watertight(vertices, faces)
-        self.winding = bool(winding)
-        self.device = device
-        self.points = wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=device)
-        self.indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
-        self.mesh = wp.Mesh(points=self.points, indices=self.indices, support_winding_number=True)
-        self.surface_points = wp.array(np.asarray(surface_points, np.float32), dtype=wp.vec3, device=device)
-        self.radius = float(np.linalg.norm(vertices, axis=1).max())
-        self.lower = wp.vec3(*np.asarray(vertices).min(axis=0).tolist())
-        self.upper = wp.vec3(*np.asarray(vertices).max(axis=0).tolist())
 
 
 class GraspEnergy:

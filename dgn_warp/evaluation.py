@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from dgn_warp.energy import EnergyWeights, GraspEnergy, ObjectArrays
+from dgn_warp.energy import EnergyWeights, GraspEnergy
+from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel

@@ -4,7 +4,7 @@ Two ways to get the sign, chosen per object by the ``winding`` flag:
 - ``winding`` set: the generalized winding number, robust for open or non-watertight meshes (the mesh must be
   built with ``support_winding_number=True``); about 15x slower per query on CPU.
 - ``winding`` clear: the closest face's normal, exact for closed, consistently oriented meshes.
-``ObjectArrays`` picks the normal test for watertight meshes and the winding number otherwise.
+:class:`dgn_warp.object_arrays.ObjectArrays` picks the normal test for watertight meshes and the winding number otherwise.
 
 The distance is differentiable in the query point: the closest point is held fixed, so d(distance)/dx is the unit
 direction away from the surface. The ``wp.func``s are compiled, adjoints included, into the modules of the kernels

@@ -149,8 +149,8 @@ def test_short_synthesis_passes_some_grasps_and_validation_runs(name):
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.objects import load_object
-    from dgn_warp.synthesis import synthesize
-    from dgn_warp.validation import validate_grasps
+    from dgn_warp.pipeline.synthesizer import synthesize
+    from dgn_warp.pipeline.validator import validate_grasps
 
     hand = load_hand(name, visuals=False)
     obj = load_object("mug", scale=0.1)

@@ -98,7 +98,7 @@ def test_dataset_stage_composes_every_job_and_matches_direct_synthesis(reference
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.objects import load_object
     from dgn_warp.stages import read_grasp_stage
-    from dgn_warp.synthesis import synthesize
+    from dgn_warp.pipeline.synthesizer import synthesize
 
     stage = Usd.Stage.Open(os.path.join(reference.out, "dataset.usda"))
     jobs = [p for p in stage.Traverse() if p.HasAuthoredPayloads()]

@@ -6,7 +6,8 @@ import trimesh
 import warp as wp
 from warp.autograd import gradcheck
 
-from dgn_warp.energy import GraspEnergy, ObjectArrays
+from dgn_warp.energy import GraspEnergy
+from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import GeomType
 from dgn_warp.initialization import PalmAnchors, initial_poses

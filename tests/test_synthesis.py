@@ -10,7 +10,7 @@ from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 from dgn_warp.objects import load_object, sample_surface_points
 from dgn_warp.pose import grasp_poses, split_pose
-from dgn_warp.synthesis import synthesize
+from dgn_warp.pipeline.synthesizer import synthesize
 
 
 def _hand_signed_distance(hand, joints, R0, p0, points):

@@ -221,7 +221,7 @@ def test_short_synthesis_on_the_urdf_hand(toy):
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.objects import load_object
-    from dgn_warp.synthesis import synthesize
+    from dgn_warp.pipeline.synthesizer import synthesize
 
     _, hand = toy
     res = synthesize(hand, load_object("box", scale=0.05), SynthesisConfig(num_grasps=4, annealing=AnnealingConfig(

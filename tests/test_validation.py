@@ -8,7 +8,8 @@ import pytest
 
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, points_in_world
-from dgn_warp.validation import ValidationConfig, ValidationSolver, resolve_solver, validate_grasps
+from dgn_warp.pipeline.validator import Validator, validate_grasps
+from dgn_warp.validation import ValidationConfig, ValidationSolver, resolve_solver
 from dgn_warp.validation_scene import hand_surface_samples, point_jacobian, presqueeze_targets
 
 # A thumb/index/middle pinch of the ShadowHand, found offline by a small optimization of the FK (pads of the index
@@ -286,11 +287,10 @@ def test_dexgraspbench_protocol_pinch_holds_far_hand_fails(shadow, pinch):
 
 
 def test_object_mass_override_sets_the_mass(shadow, pinch):
-    from dgn_warp.validation import _object_parts
     from dgn_warp.validation_scene import build_world
 
     obj, _ = pinch
-    parts = _object_parts(obj, ValidationConfig())
+    parts = Validator(shadow, obj, ValidationConfig()).object_parts
     for cfg, want in ((ValidationConfig(object_mass=0.1), 0.1), (ValidationConfig(torsional_friction=0.02), None)):
         _, layout = build_world(shadow, parts, cfg.scene_params())
         if want is not None:
