@@ -32,7 +32,7 @@ def counts(hand, points: int = 2000, near_fraction: float = 0.15, n_contact: int
     per["reverse_penetration"] = (G * points * 9 + G * points * near_fraction * 60, G * (48 + 48))
     # sphere penetration: one bounded BVH closest-point query (visits x ~20 flops) + gradient
     per["sphere_penetration"] = (S * (bvh_visits * 20 + 30), S * (12 + 12 + 4))
-    per["contact_terms"] = (n_contact * (bvh_visits * 20 + 60) * 3, n_contact * 40 * 3)
+    per["contact_points+distance"] = (n_contact * (bvh_visits * 20 + 60) * 3, n_contact * 40 * 3)
     per["self_penetration"] = (P2 * 12 * 3, S * 12 * 3)  # pair indices are shared by all grasps (cached)
     per["joints+sum+optimizer"] = (J * 8 + D * 12, D * 4 * 8)
     return per

@@ -42,7 +42,7 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.annealing import Annealer, AnnealingConfig
-    from dgn_warp.energy import GraspEnergy
+    from dgn_warp.grasp_energy import GraspEnergy
     from dgn_warp.object_arrays import ObjectArrays
     from dgn_warp.hand_arrays import HandArrays
     from dgn_warp.hands import load_hand

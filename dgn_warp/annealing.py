@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import warp as wp
 
-from dgn_warp.energy import GraspEnergy
+from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.kernels import annealing as annealing_kernels
 from dgn_warp.pose import pose_dim
 from dgn_warp.random_streams import GraspKeys, Stream
@@ -60,7 +60,7 @@ class Annealer:
         self.energy = energy
         self.config = config
         n, dev = energy.n_grasp, energy.device
-        D = pose_dim(energy.hand.hand.num_joints)
+        D = pose_dim(energy.hand.model.num_joints)
         nc = config.n_contact
         self.pose = wp.zeros((n, D), dtype=float, device=dev)
         self.pose_prop = wp.zeros((n, D), dtype=float, device=dev, requires_grad=True)

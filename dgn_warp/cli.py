@@ -472,7 +472,7 @@ def _filter_unevaluated(grasps):
     """(N,) bool: grasps whose energy terms and filter were never computed (NaN), e.g. imported from a .npy."""
     import numpy as np
 
-    from dgn_warp.grasps import ENERGY_TERMS
+    from dgn_warp.energy_terms import ENERGY_TERMS
 
     return np.isnan(grasps.energy) & np.all([np.isnan(grasps.terms[t]) for t in ENERGY_TERMS], axis=0)
 

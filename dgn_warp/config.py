@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from dgn_warp.annealing import AnnealingConfig
-from dgn_warp.energy import EnergyWeights
+from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm, check_terms
 from dgn_warp.filter import FilterConfig
 from dgn_warp.initialization import InitConfig
 
@@ -20,9 +20,14 @@ class SynthesisConfig:
     object_points: int = 2000  # object surface samples for E_pen (the reference's count)
     annealing: AnnealingConfig = AnnealingConfig()
     init: InitConfig = InitConfig()
-    weights: EnergyWeights = EnergyWeights()
-    filter: FilterConfig = FilterConfig()
+    # the energy's terms with their weights and filter thresholds, in the order of the weighted sum
+    # (dgn_warp.energy_terms); e.g. (ForceClosure(), ContactDistance(), Penetration(weight=50.0), ...)
+    terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS
+    filter: FilterConfig = FilterConfig()  # the geometric filter thresholds (the energy's are the terms')
     progress_interval: int = 25  # steps between progress-bar refreshes (each synchronizes the device); CUDA: >= 250
+
+    def __post_init__(self):
+        object.__setattr__(self, "terms", check_terms(self.terms))
 
     def replace(self, **changes) -> "SynthesisConfig":
         return dataclasses.replace(self, **changes)

@@ -1,4 +1,8 @@
-"""The energy-threshold filter: which synthesized grasps are kept for validation."""
+"""The filter: which synthesized grasps are kept for validation.
+
+A grasp passes when its geometric quantities are within :class:`FilterConfig` and every energy term with a
+threshold (``filter_max`` of :mod:`dgn_warp.energy_terms`) is at or below it.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +10,13 @@ import dataclasses
 
 import numpy as np
 
+from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class FilterConfig:
-    """A grasp passes when every quantity is at or below its threshold.
-
-    max_contact_distance and max_penetration are geometric (metres) so they mean the same on every object
-    scale; the energy thresholds are in the energy terms' own units.
-    """
+    """The geometric thresholds, in metres so they mean the same on every object scale (the energy terms'
+    thresholds are the terms' own ``filter_max``)."""
 
     # [m] largest |signed distance| of the n contacts to the surface. Validation squeezes only links within 1 mm of
     # the object; grasps whose contacts sit 2-5 mm off pass strict validation far less often (measured: about 40%
@@ -22,45 +25,44 @@ class FilterConfig:
     # [m] deepest object point in the hand, or hand sphere in the object: the validation's own 1 mm limit, so the
     # filter does not pass grasps that physics would fail for penetration alone
     max_penetration: float = 0.001
-    # force-closure residual ||Gc||^2 (4 unit normals: 0 is perfect, 16 the worst). Measured on the mug and bottle:
-    # grasps above 0.1 pass strict validation about half as often as those below 0.02.
-    max_e_fc: float = 0.2
-    max_e_spen: float = 0.005  # [m] summed self-penetration of the hand's spheres
-    max_e_joints: float = 0.02  # [rad] summed joint-limit and tendon-coupling violation
 
 
-def passes_filter(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
-                  config: FilterConfig = FilterConfig()) -> np.ndarray:
-    """(N,) bool. ``terms`` maps energy term names to (N,) arrays; distances are (N,) [m]."""
-    ok = np.isfinite(terms["E_fc"])
-    ok &= contact_distance_max <= config.max_contact_distance
-    ok &= penetration <= config.max_penetration
-    ok &= terms["E_fc"] <= config.max_e_fc
-    ok &= terms["E_spen"] <= config.max_e_spen
-    ok &= terms["E_joints"] <= config.max_e_joints
-    return ok
+def filter_terms(terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> tuple[str, ...]:
+    """The filter's terms, in the order reports list them: the two geometric ones, then the energy terms that have
+    a threshold."""
+    return ("contact distance", "penetration", *(t.name for t in terms if t.filter_max is not None))
 
-
-# The filter's terms, in the order reports list them: (name, what is compared with which FilterConfig threshold).
-FILTER_TERMS = ("contact distance", "penetration", "E_fc", "E_spen", "E_joints")
 
 
 def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
-                         config: FilterConfig = FilterConfig()) -> dict[str, np.ndarray]:
-    """Which term stops each grasp passing the filter: name in ``FILTER_TERMS`` (plus ``"not evaluated"``: NaN
+                         config: FilterConfig = FilterConfig(),
+                         energy_terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> dict[str, np.ndarray]:
+    """Which term stops each grasp passing the filter: name in :func:`filter_terms` (plus ``"not evaluated"``: NaN
     E_fc, a grasp whose energies were never computed) -> (N,) bool, True where that term is over its threshold.
 
-    A grasp can fail several terms. A NaN value fails its own term (as in :func:`passes_filter`, where a NaN
-    compares False), so a grasp passes the filter exactly when no entry is True.
+    ``terms`` maps energy term names to (N,) values, the distances are (N,) [m]. A grasp can fail several terms. A
+    NaN value fails its own term (a NaN compares False), so a grasp passes the filter exactly when no entry is
+    True.
     """
     cd = np.asarray(contact_distance_max, dtype=np.float64)
     pen = np.asarray(penetration, dtype=np.float64)
-    t = {k: np.asarray(terms[k], dtype=np.float64) for k in ("E_fc", "E_spen", "E_joints")}
-    return {
-        "not evaluated": ~np.isfinite(t["E_fc"]),
-        "contact distance": ~(cd <= config.max_contact_distance),
-        "penetration": ~(pen <= config.max_penetration),
-        "E_fc": ~(t["E_fc"] <= config.max_e_fc),
-        "E_spen": ~(t["E_spen"] <= config.max_e_spen),
-        "E_joints": ~(t["E_joints"] <= config.max_e_joints),
-    }
+    out = {"not evaluated": ~np.isfinite(np.asarray(terms["E_fc"], dtype=np.float64)),
+           "contact distance": ~(cd <= config.max_contact_distance),
+           "penetration": ~(pen <= config.max_penetration)}
+    for t in energy_terms:
+        if t.filter_max is not None:
+            out[t.name] = ~(np.asarray(terms[t.name], dtype=np.float64) <= t.filter_max)
+    return out
+
+
+def passes_filter(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
+                  config: FilterConfig = FilterConfig(),
+                  energy_terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> np.ndarray:
+    """(N,) bool, the grasps that fail none of :func:`filter_term_failures`' entries."""
+    ok = np.isfinite(terms["E_fc"])
+    ok &= contact_distance_max <= config.max_contact_distance
+    ok &= penetration <= config.max_penetration
+    for t in energy_terms:
+        if t.filter_max is not None:
+            ok &= terms[t.name] <= t.filter_max
+    return ok

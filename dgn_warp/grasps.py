@@ -11,8 +11,6 @@ import dataclasses
 
 import numpy as np
 
-ENERGY_TERMS = ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints")
-
 # ``GraspSet.direction_outcome``: per grasp and test direction (+x, -x, +y, -y, +z, -z of the object frame), -1 when
 # that run was not simulated (or not recorded: stages written before the field existed), else a bit set of
 DIRECTION_NOT_RUN = -1
@@ -30,7 +28,7 @@ class GraspSet:
     root_orientation: np.ndarray  # (N, 4) float32, palm orientation quaternion, real part first (w, x, y, z)
     joint_positions: np.ndarray  # (N, J) float32 [rad]
     energy: np.ndarray  # (N,) float32, weighted total energy
-    terms: dict[str, np.ndarray]  # name in ENERGY_TERMS -> (N,) float32, unweighted terms
+    terms: dict[str, np.ndarray]  # name in dgn_warp.energy_terms.ENERGY_TERMS -> (N,) float32, unweighted
     passed_filter: np.ndarray  # (N,) bool
     sim_success: np.ndarray | None = None  # (N,) bool, the paper's criterion
     sim_success_strict: np.ndarray | None = None  # (N,) bool

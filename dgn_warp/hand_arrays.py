@@ -37,7 +37,7 @@ def geom_bounds(hand: HandModel) -> np.ndarray:
 
 @dataclasses.dataclass
 class HandArrays:
-    hand: HandModel
+    model: HandModel  # the hand these arrays are the device copy of
     device: wp.context.Device
     link_chain: wp.array
     offset_rot: wp.array
@@ -74,7 +74,7 @@ class HandArrays:
 
         c = np.array(hand.couplings, dtype=np.float64).reshape(-1, 4)
         return cls(
-            hand=hand,
+            model=hand,
             device=device,
             link_chain=arr(link_chains(hand), int),
             offset_rot=arr(quat_to_matrix(hand.link_offset_quat).astype(f32), wp.mat33),

@@ -190,7 +190,7 @@ DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")  # the test directions of
 class FailureBreakdown:
     """Why a grasp set's grasps fail: filter terms, and validation directions.
 
-    ``filter_terms``: for the grasps that fail the filter, how many fail each term (``FILTER_TERMS``, plus
+    ``filter_terms``: for the grasps that fail the filter, how many fail each term (``filter.filter_terms()``, plus
     ``"not evaluated"``); a grasp may fail several, so the counts can add up to more than ``failed_filter``.
     For the validated grasps (finite ``object_displacement``) that fail a criterion: ``failed_paper`` /
     ``failed_strict`` grasps, and per test direction (``DIRECTION_NAMES``) how many of them fail that direction

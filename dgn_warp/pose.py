@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import GraspSet
 from dgn_warp.hands.kinematics import matrix_to_wxyz, wxyz_to_matrix
 
 TRANSLATION = slice(0, 3)  # [m] root position

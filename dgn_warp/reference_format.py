@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from dgn_warp.errors import InputError
-from dgn_warp.grasps import DIRECTION_NOT_RUN, ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import DIRECTION_NOT_RUN, GraspSet
 from dgn_warp.hands.kinematics import matrix_to_wxyz, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 

@@ -4,7 +4,7 @@
 Protocol, per grasp (see ``../shared/docs/method.md``):
 
 1. **Penetration.** The deepest point of the object's surface samples inside the hand (and hand spheres in the
-   object), from :meth:`dgn_warp.energy.GraspEnergy.penetration_depth`. Above ``max_penetration`` (1 mm) the grasp fails
+   object), from :meth:`dgn_warp.pipeline.validator.Validator.penetration_depth`. Above ``max_penetration`` (1 mm) the grasp fails
    both criteria; by default it is then not simulated at all (``simulate_penetrating``), so its displacement and
    rotation stay NaN.
 2. **Pre-squeeze.** For every link whose collision surface (samples ``sample_spacing`` apart) comes within

@@ -23,7 +23,7 @@ from .object_sdf import object_penetration, object_penetration_grad, object_sdf
 
 
 @wp.kernel
-def contact_terms(
+def contact_points(
     mesh: wp.uint64,
     link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
     link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
@@ -36,8 +36,9 @@ def contact_terms(
     contact_dist: wp.array2d[float],  # out (n_grasp, n_contact) [m] signed
     force_sum: wp.array[wp.vec3],  # out (n_grasp,) sum of unit normals
     torque_sum: wp.array[wp.vec3],  # out (n_grasp,) [m] sum of x_i x n_i
-    e_dis: wp.array[float],  # out (n_grasp,)
 ):
+    """The sampled contacts of every grasp: positions, signed distances and the sums of their unit normals and
+    torques, which the contact-distance and force-closure terms read."""
     g, i = wp.tid()
     k = contact_idx[g, i]
     li = cand_link[k]
@@ -47,7 +48,15 @@ def contact_terms(
     contact_dist[g, i] = d
     wp.atomic_add(force_sum, g, n)
     wp.atomic_add(torque_sum, g, wp.cross(x, n))
-    wp.atomic_add(e_dis, g, wp.abs(d))
+
+
+@wp.kernel
+def contact_distance(
+    contact_dist: wp.array2d[float],  # (n_grasp, n_contact) [m] signed
+    e_dis: wp.array[float],  # out (n_grasp,), accumulated
+):
+    g, i = wp.tid()
+    wp.atomic_add(e_dis, g, wp.abs(contact_dist[g, i]))
 
 
 @wp.kernel
@@ -143,22 +152,13 @@ def joint_couplings(
 
 
 @wp.kernel
-def weighted_sum(
-    e_fc: wp.array[float],
-    e_dis: wp.array[float],
-    e_pen: wp.array[float],
-    e_spen: wp.array[float],
-    e_joints: wp.array[float],
-    w_fc: float,
-    w_dis: float,
-    w_pen: float,
-    w_spen: float,
-    w_joints: float,
-    energy: wp.array[float],  # out (n_grasp,)
+def add_weighted(
+    term: wp.array[float],  # (n_grasp,) one term's values
+    weight: float,
+    energy: wp.array[float],  # out (n_grasp,), accumulated: E = sum over terms of weight * term
 ):
     g = wp.tid()
-    energy[g] = (w_fc * e_fc[g] + w_dis * e_dis[g] + w_pen * e_pen[g] + w_spen * e_spen[g]
-                 + w_joints * e_joints[g])
+    wp.atomic_add(energy, g, weight * term[g])
 
 
 @wp.func

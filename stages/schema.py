@@ -12,7 +12,8 @@ import os
 import numpy as np
 
 from dgn_warp.errors import InputError
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import GraspSet
 
 FORMAT_VERSION = 1
 

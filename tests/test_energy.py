@@ -6,7 +6,8 @@ import trimesh
 import warp as wp
 from warp.autograd import gradcheck
 
-from dgn_warp.energy import GraspEnergy
+from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, Penetration
+from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import GeomType
@@ -21,10 +22,15 @@ def box_mesh():
     return trimesh.creation.box((0.08, 0.06, 0.1))
 
 
-def _energy(shadow, mesh, device, n=2):
+def _energy(shadow, mesh, device, n=2, terms=DEFAULT_TERMS):
     pts = trimesh.sample.sample_surface(mesh, 400, seed=0)[0]
     obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
-    return GraspEnergy(HandArrays.upload(shadow, device), obj, n, 4)
+    return GraspEnergy(HandArrays.upload(shadow, device), obj, n, 4, terms)
+
+
+def _value(E, term):
+    """The (n_grasp,) array of one term, or of the weighted total ("energy")."""
+    return E.energy if term == "energy" else E.values[term]
 
 
 def _poses(shadow, mesh, n, pull_in):
@@ -37,7 +43,12 @@ def _poses(shadow, mesh, n, pull_in):
     return pose.astype(np.float32)
 
 
+# finite-difference step per term; every term of the default energy must have one (a new term adds its own)
 TERMS = {"E_fc": 1e-3, "E_dis": 1e-3, "E_pen": 3e-5, "E_spen": 1e-3, "E_joints": 1e-3, "energy": 3e-5}
+
+
+def test_every_energy_term_has_a_gradient_check():
+    assert set(TERMS) == {*ENERGY_TERMS, "energy"}
 
 
 def _tape_gradient(E, pose, contacts, term, g):
@@ -46,7 +57,7 @@ def _tape_gradient(E, pose, contacts, term, g):
         E.forward(pose, contacts, tape)
     seed = np.zeros(E.n_grasp, np.float32)
     seed[g] = 1.0
-    tape.backward(grads={getattr(E, term): wp.array(seed, dtype=float, device=pose.device)})
+    tape.backward(grads={_value(E, term): wp.array(seed, dtype=float, device=pose.device)})
     grad = pose.grad.numpy()[g].copy()
     tape.zero()
     return grad
@@ -65,7 +76,7 @@ def test_energy_gradients_match_central_differences(shadow, box_mesh, device, te
     pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
     contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
     E.forward(pose, contacts)
-    value = getattr(E, term).numpy()
+    value = _value(E, term).numpy()
     if term != "E_fc":
         assert value[1] > 0, f"{term} is inactive at the test pose, so the check would be vacuous"
     g = 1
@@ -78,7 +89,7 @@ def test_energy_gradients_match_central_differences(shadow, box_mesh, device, te
             q = p0.copy()
             q[g, d] += sgn * eps
             E.forward(wp.array(q, dtype=float, device=device), contacts)
-            vals.append(float(getattr(E, term).numpy()[g]))
+            vals.append(float(_value(E, term).numpy()[g]))
         fd[d] = (vals[0] - vals[1]) / (2 * eps)
     assert np.abs(fd).max() > 1e-2
     np.testing.assert_allclose(ad, fd, atol=2e-2 * max(1.0, np.abs(fd).max()) * 0.1, rtol=2e-2)
@@ -178,14 +189,14 @@ def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
     contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
     out = {}
     for fused in (True, False):
-        E = _energy(shadow, box_mesh, device, n)
-        E.fused_penetration = fused
+        terms = tuple(Penetration(fused=fused) if t.name == "E_pen" else t for t in DEFAULT_TERMS)
+        E = _energy(shadow, box_mesh, device, n, terms)
         pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
         tape = wp.Tape()
         with tape:
             E.forward(pose, contacts, tape)
-        tape.backward(grads={E.E_pen: E.ones})
-        out[fused] = (E.E_pen.numpy().copy(), pose.grad.numpy().copy())
+        tape.backward(grads={E.values["E_pen"]: E.ones})
+        out[fused] = (E.values["E_pen"].numpy().copy(), pose.grad.numpy().copy())
     assert np.all(out[False][0] > 0)
     np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-4)
     np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-3, atol=1e-3)

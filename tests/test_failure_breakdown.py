@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from dgn_warp.filter import FilterConfig, filter_term_failures, passes_filter
-from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY, DIRECTION_TOUCHING, ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY, DIRECTION_TOUCHING, GraspSet
 from dgn_warp.metrics import failure_breakdown, format_breakdown
 
 T, S = DIRECTION_TOUCHING, DIRECTION_STEADY

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from dgn_warp.evaluation import penetration_depth
-from dgn_warp.grasps import ENERGY_TERMS
+from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
 from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.pipeline.validator import Validator
 from dgn_warp.pose import grasps_from_poses, split_pose
 from dgn_warp.random_streams import GraspKeys
 
@@ -32,7 +32,8 @@ def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
     # the hands start clear of the object: no penetration for nearly all of them
     z = np.zeros(n, np.float32)
     grasps = grasps_from_poses(shadow, pose, z, {k: z for k in ENERGY_TERMS}, np.zeros(n, bool), z)
-    depth = penetration_depth(shadow, grasps, obj.vertices, obj.faces, sample_surface_points(obj, 1000), device=device)
+    gate = Validator(shadow, obj, device=device, surface_points=sample_surface_points(obj, 1000))
+    depth = gate.penetration_depth(grasps)  # validation's penetration gate
     assert np.mean(depth == 0) >= 0.9
     # and spread around it: anchors cover several directions
     dirs = palm / np.linalg.norm(palm, axis=1, keepdims=True)

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 from dgn_warp.contacts import grasp_contacts, grasp_q1, link_surface_samples
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.kinematics import axis_angle_matrix, link_transforms, matrix_to_quat, quat_to_matrix
 from dgn_warp.metrics import format_table, joint_entropy, q1_epsilon, quality_table

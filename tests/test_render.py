@@ -7,7 +7,8 @@ import pytest
 import trimesh
 from PIL import Image
 
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import load_hand
 from dgn_warp.hands.kinematics import axis_angle_matrix, matrix_to_quat
 from dgn_warp.render import Camera, render_contact_sheet, render_grasp, render_meshes

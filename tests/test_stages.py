@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from dgn_warp.errors import InputError
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import GraspSet
 from dgn_warp.stages import check_grasp_stage, read_grasp_stage, write_grasp_stage, write_validation
 
 

@@ -17,12 +17,14 @@ import warp as wp
 
 from dgn_warp.annealing import Annealer, AnnealingConfig
 from dgn_warp.config import SynthesisConfig
-from dgn_warp.energy import GraspEnergy, ObjectArrays
+from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm
 from dgn_warp.filter import passes_filter
+from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import HandModel
 from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.pose import grasps_from_poses
 from dgn_warp.progress import progress_bar
 from dgn_warp.random_streams import GraspKeys, Stream, job_key, job_stream_seed
@@ -45,16 +47,16 @@ class SynthesisResult:
     timings: dict[str, float]
 
 
-def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4) -> int:
+def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4,
+                     terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> int:
     """Device bytes one grasp needs in a batch (energy and optimizer buffers, gradients included)."""
     probe = 8
-    energy = GraspEnergy(hand_arrays, obj_arrays, probe, n_contact)
+    energy = GraspEnergy(hand_arrays, obj_arrays, probe, n_contact, terms)
     opt = Annealer(energy, AnnealingConfig())
     total = 0
-    for holder in (energy, opt):
-        for v in vars(holder).values():
-            if isinstance(v, wp.array) and v.shape and v.shape[0] == probe:
-                total += v.capacity + (v.grad.capacity if v.grad is not None else 0)
+    for v in (*energy.device_arrays(), *vars(opt).values()):
+        if isinstance(v, wp.array) and v.shape and v.shape[0] == probe:
+            total += v.capacity + (v.grad.capacity if v.grad is not None else 0)
     return total // probe
 
 
@@ -93,7 +95,8 @@ class Synthesizer:
         self.job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
         self.anchors = PalmAnchors.build(obj.vertices, obj.faces, n_total,
                                          seed=job_stream_seed(self.job, Stream.PALM_ANCHORS), config=config.init)
-        self.bytes_per_grasp = memory_per_grasp(self.hand_arrays, self.object_arrays, config.annealing.n_contact)
+        self.bytes_per_grasp = memory_per_grasp(self.hand_arrays, self.object_arrays, config.annealing.n_contact,
+                                                config.terms)
         self.batch_size = int(config.batch_size or auto_batch_size(n_total, self.bytes_per_grasp, device))
         self._optimizers: dict[int, Annealer] = {}  # batch size -> its energy and optimizer buffers (and graph)
         self._setup_seconds = time.perf_counter() - t0  # the memory probe included: its first launch may be slow
@@ -101,7 +104,7 @@ class Synthesizer:
     def _optimizer(self, n: int) -> Annealer:
         if n not in self._optimizers:
             ac = self.config.annealing
-            energy = GraspEnergy(self.hand_arrays, self.object_arrays, n, ac.n_contact, self.config.weights)
+            energy = GraspEnergy(self.hand_arrays, self.object_arrays, n, ac.n_contact, self.config.terms)
             self._optimizers[n] = Annealer(energy, ac)
         return self._optimizers[n]
 
@@ -142,7 +145,7 @@ class Synthesizer:
             terms = energy.terms_numpy()
             pen = energy.penetration_depth()
             cdist = np.abs(energy.contact_dist.numpy()).max(axis=1)
-            passed = passes_filter(terms, cdist, pen, config.filter)
+            passed = passes_filter(terms, cdist, pen, config.filter, config.terms)
             pose = opt.pose.numpy()
             # copies: on the CPU .numpy() is a view of buffers the next batch overwrites
             contact_idx.append(opt.contacts.numpy().copy())

@@ -1,0 +1,210 @@
+"""The terms of the grasp energy, one class each (modelled on Newton's IK objectives): E = sum_t weight_t * E_t.
+
+A term knows its name (the key in ``GraspSet.terms`` and the stage attribute ``dgn:<name>``), its unit, its weight,
+its filter threshold (``filter_max``: grasps above it fail the filter; None: the filter ignores it), the device
+buffers it needs besides its (n_grasp,) value, and the kernels that accumulate that value. The terms read what
+:class:`~dgn_warp.grasp_energy.GraspEnergy` computes once per pass for all of them: link, primitive and sphere
+frames, and the sampled contacts (positions, signed distances, sums of normals and torques).
+
+Terms are frozen configuration (they sit in :class:`~dgn_warp.config.SynthesisConfig`'s ``terms``); buffers
+belong to the GraspEnergy that allocates them, one set per batch. ``ENERGY_TERMS`` is the one list of term names,
+in the order of the weighted sum (which fixes the float rounding of E, so results depend on it).
+
+Adding a term: one subclass here (``name``, ``unit``, defaults for ``weight`` and ``filter_max``, ``launch`` and,
+if it needs scratch arrays, ``buffers``), its entry in ``DEFAULT_TERMS``, and its test (tests/test_energy.py checks
+every term's tape gradient against finite differences). The stage schema, the reference format, the filter and
+the reports pick it up from ``ENERGY_TERMS`` and ``DEFAULT_TERMS``.
+
+Warp is imported inside the methods: ``dgn_warp.grasps`` (and so the stage reader) imports this module for the
+term names and must stay light.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EnergyTerm:
+    """One term of the grasp energy. Subclasses set ``name``, ``unit`` and the defaults of the two fields."""
+
+    name: ClassVar[str]  # key in GraspSet.terms, stage attribute dgn:<name>
+    unit: ClassVar[str]  # of its value and of filter_max
+    weight: float  # its weight in the total energy (E's units per term unit)
+    filter_max: float | None = None  # [unit] grasps whose value is larger fail the filter; None: not filtered
+
+    def buffers(self, energy) -> dict:
+        """Device arrays (besides the (n_grasp,) value) this term needs, allocated once per GraspEnergy."""
+        return {}
+
+    def launch(self, energy, value, buffers: dict, pose, contact_idx, tape) -> None:
+        """Accumulate the term of every grasp into ``value`` (n_grasp,), zeroed before; ``pose`` (n_grasp, D),
+        ``contact_idx`` (n_grasp, n_contact); ``tape`` is the wp.Tape being recorded, or None."""
+        raise NotImplementedError
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ForceClosure(EnergyTerm):
+    """E_fc = ||sum_i n_i||^2 + ||sum_i x_i x n_i||^2 over the sampled contacts (unit normal forces): 0 is a
+    perfect force closure, 16 the worst for 4 contacts. Filter: measured on the mug and bottle, grasps above 0.1
+    pass strict validation about half as often as those below 0.02."""
+
+    name: ClassVar[str] = "E_fc"
+    unit: ClassVar[str] = "1"
+    weight: float = 1.0
+    filter_max: float | None = 0.2
+
+    def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import energy as energy_kernels
+
+        wp.launch(energy_kernels.force_closure, dim=energy.n_grasp, device=energy.device,
+                  inputs=[energy.force_sum, energy.torque_sum], outputs=[value])
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ContactDistance(EnergyTerm):
+    """E_dis = sum_i |d(x_i)|, the contacts' distances to the object surface [m]. Not filtered here: the filter
+    bounds the largest single distance instead (FilterConfig.max_contact_distance)."""
+
+    name: ClassVar[str] = "E_dis"
+    unit: ClassVar[str] = "m"
+    weight: float = 100.0
+
+    def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import energy as energy_kernels
+
+        wp.launch(energy_kernels.contact_distance, dim=(energy.n_grasp, energy.n_contact), device=energy.device,
+                  inputs=[energy.contact_dist], outputs=[value])
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Penetration(EnergyTerm):
+    """E_pen = the summed depth of the object's surface samples inside the hand's primitives, plus the depth of
+    the hand's spheres inside the object (which catches a palm buried deeper than any surface point) [m]. Not
+    filtered here: the filter bounds the deepest point instead (FilterConfig.max_penetration).
+
+    ``fused``: value and gradient in one pass, the gradient applied by a function recorded on the tape (no replay
+    of the point loops or mesh queries); False runs the plain kernels and lets the tape differentiate them (the
+    two agree, tests/test_energy.py)."""
+
+    name: ClassVar[str] = "E_pen"
+    unit: ClassVar[str] = "m"
+    weight: float = 100.0
+    fused: bool = True
+
+    def buffers(self, energy) -> dict:
+        import warp as wp
+
+        if not self.fused:
+            return {}
+        n, G, S, dev = energy.n_grasp, energy.num_geoms, energy.num_spheres, energy.device
+        return {"d_rot": wp.zeros((n, G), dtype=wp.mat33, device=dev),  # dE_pen / d primitive rotation
+                "d_pos": wp.zeros((n, G), dtype=wp.vec3, device=dev),  # dE_pen / d primitive position [1]
+                "sphere_d_pos": wp.zeros((n, S), dtype=wp.vec3, device=dev)}  # dE_pen / d sphere centre [1]
+
+    def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import energy as energy_kernels
+
+        e, h, obj = energy, energy.hand, energy.obj
+        n, G, S, dev = e.n_grasp, e.num_geoms, e.num_spheres, e.device
+        if not self.fused:
+            wp.launch(energy_kernels.reverse_penetration, dim=(n, obj.surface_points.shape[0]), device=dev,
+                      inputs=[e.geom_rot, e.geom_pos, h.geom_type, h.geom_size, h.geom_bound, obj.surface_points],
+                      outputs=[value])
+            wp.launch(energy_kernels.sphere_penetration, dim=(n, S), device=dev,
+                      inputs=[obj.mesh.id, e.sphere_pos, h.sphere_radius, obj.lower, obj.upper, e.bury_reach,
+                              obj.winding], outputs=[value])
+            return
+        d_rot, d_pos, sphere_d_pos = buffers["d_rot"], buffers["d_pos"], buffers["sphere_d_pos"]
+        wp.launch(energy_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
+                  inputs=[e.geom_rot, e.geom_pos, h.geom_type, h.geom_size, h.geom_bound, obj.surface_points],
+                  outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
+        if tape is not None:
+            def reverse_backward():
+                wp.launch(energy_kernels.reverse_penetration_adjoint, dim=(n, G), device=dev,
+                          inputs=[value.grad, d_rot, d_pos], outputs=[e.geom_rot.grad, e.geom_pos.grad])
+
+            tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
+        wp.launch(energy_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
+                  inputs=[obj.mesh.id, e.sphere_pos, h.sphere_radius, obj.lower, obj.upper, e.bury_reach,
+                          obj.winding], outputs=[value, sphere_d_pos], record_tape=False)
+        if tape is not None:
+            def sphere_backward():
+                wp.launch(energy_kernels.sphere_penetration_adjoint, dim=(n, S), device=dev,
+                          inputs=[value.grad, sphere_d_pos], outputs=[e.sphere_pos.grad])
+
+            tape.record_func(sphere_backward, arrays=[value, e.sphere_pos])
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SelfPenetration(EnergyTerm):
+    """E_spen = sum over the hand's sphere pairs of max(r_a + r_b - |c_a - c_b|, 0) [m]."""
+
+    name: ClassVar[str] = "E_spen"
+    unit: ClassVar[str] = "m"
+    weight: float = 10.0
+    filter_max: float | None = 0.005
+
+    def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import energy as energy_kernels
+
+        h = energy.hand
+        if h.sphere_pairs.shape[0] > 0:
+            wp.launch(energy_kernels.self_penetration, dim=(energy.n_grasp, h.sphere_pairs.shape[0]),
+                      device=energy.device, inputs=[energy.sphere_pos, h.sphere_radius, h.sphere_pairs],
+                      outputs=[value])
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class JointLimits(EnergyTerm):
+    """E_joints = the summed joint-limit violations plus the tendon-coupling violations beyond their tolerance
+    [rad]."""
+
+    name: ClassVar[str] = "E_joints"
+    unit: ClassVar[str] = "rad"
+    weight: float = 1.0
+    filter_max: float | None = 0.02
+
+    def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import energy as energy_kernels
+
+        h, n, dev = energy.hand, energy.n_grasp, energy.device
+        wp.launch(energy_kernels.joint_limits, dim=(n, h.joint_lower.shape[0]), device=dev,
+                  inputs=[pose, h.joint_lower, h.joint_upper], outputs=[value])
+        if h.coupling_ratio.shape[0] > 0:
+            wp.launch(energy_kernels.joint_couplings, dim=(n, h.coupling_ratio.shape[0]), device=dev,
+                      inputs=[pose, h.coupling_follower, h.coupling_leader, h.coupling_ratio, h.coupling_tolerance],
+                      outputs=[value])
+
+
+# The paper's energy (weights from DexGraspNet), in the order of the weighted sum.
+DEFAULT_TERMS: tuple[EnergyTerm, ...] = (ForceClosure(), ContactDistance(), Penetration(), SelfPenetration(),
+                                         JointLimits())
+ENERGY_TERMS: tuple[str, ...] = tuple(t.name for t in DEFAULT_TERMS)  # GraspSet.terms keys, stage attributes
+
+
+def check_terms(terms, *, complete: bool = True) -> tuple[EnergyTerm, ...]:
+    """``terms`` as a tuple of EnergyTerms with distinct names, non-negative weights and thresholds; ValueError
+    otherwise. ``complete``: also require exactly the names in ENERGY_TERMS, as a GraspSet and a stage carry
+    (SynthesisConfig asks for that; a GraspEnergy on its own takes any terms)."""
+    terms = tuple(terms)
+    names = [getattr(t, "name", None) for t in terms]
+    if not all(isinstance(t, EnergyTerm) for t in terms) or len(set(names)) != len(names):
+        raise ValueError(f"energy terms must be EnergyTerms with distinct names; got {names}")
+    if complete and sorted(names) != sorted(ENERGY_TERMS):
+        raise ValueError(f"energy terms must be one each of {', '.join(ENERGY_TERMS)}; got {names}")
+    for t in terms:
+        if not (t.weight >= 0.0) or (t.filter_max is not None and not (t.filter_max >= 0.0)):
+            raise ValueError(f"energy term {t.name}: weight and filter_max must be non-negative, got {t}")
+    return terms
