@@ -47,7 +47,8 @@ def main() -> None:
     from dgn_warp.hand_arrays import HandArrays
     from dgn_warp.hands import load_hand
     from dgn_warp.initialization import PalmAnchors, initial_poses
-    from dgn_warp.objects import load_object, sample_surface_points
+    from dgn_warp.objects import load_object
+    from dgn_warp.sampling import sample_surface_points
     from dgn_warp.random_streams import GraspKeys, Stream
     from dgn_warp.warmup import compile_kernels
 

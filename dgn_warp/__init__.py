@@ -33,7 +33,7 @@ _EXPORTS = {
     "ObjectAsset": "dgn_warp.objects",
     "load_object": "dgn_warp.objects",
     "builtin_objects": "dgn_warp.objects",
-    "convex_decomposition": "dgn_warp.objects",
+    "convex_decomposition": "dgn_warp.convex_parts",
     "GraspSet": "dgn_warp.grasps",
     "SynthesisConfig": "dgn_warp.config",
     "AnnealingConfig": "dgn_warp.annealing",

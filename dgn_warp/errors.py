@@ -13,3 +13,12 @@ class InputError(ValueError):
         self.what = str(what)
         self.reason = str(reason)
         super().__init__(f"{self.what}: {self.reason}")
+
+
+def short_reason(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none), at most 160 characters: what a
+    one-line error or warning quotes of a third-party failure."""
+    text = str(exc).strip().splitlines()
+    reason = text[0].strip() if text else ""
+    reason = reason or type(exc).__name__
+    return reason if len(reason) <= 160 else reason[:157] + "..."

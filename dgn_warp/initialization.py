@@ -99,7 +99,7 @@ class PalmAnchors:
         """Anchors for grasps 0..count-1; ``seed`` seeds the hull sampling and the farthest-point start."""
         import trimesh
 
-        from dgn_warp.objects import convex_hull_mesh
+        from dgn_warp.convex_parts import convex_hull_mesh
 
         rng = np.random.default_rng(seed)
         hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces

@@ -21,7 +21,7 @@ class ObjectArrays:
                  winding: bool | None = None):
         device = wp.get_device(device)
         if winding is None:
-            from dgn_warp.objects import is_watertight
+            from dgn_warp.mesh_topology import is_watertight
 
             winding = not is_watertight(vertices, faces)
         self.winding = bool(winding)

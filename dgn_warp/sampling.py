@@ -1,5 +1,6 @@
 """Deterministic point sampling shared by the pipeline and the hand tools: farthest-point order, the Fibonacci
-sphere, and the surfaces of the hand's collision primitives.
+sphere, the surfaces of the hand's collision primitives, and an object's surface (spread out for E_pen and the
+penetration gate).
 
 Two primitive-surface samplers live here, on purpose. :func:`primitive_points` spreads a fixed *count* over a
 primitive (the contact search behind Q1, ``dgn_warp.contacts``, gives every link the same budget);
@@ -10,11 +11,18 @@ Fibonacci sphere. Merging them into one would move Q1 and validation outcomes, w
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from dgn_warp.errors import InputError
 from dgn_warp.hands import GeomType
 
-__all__ = ["farthest_point_order", "fibonacci_sphere", "primitive_area", "primitive_points", "primitive_grid"]
+if TYPE_CHECKING:
+    from dgn_warp.objects import ObjectAsset
+
+__all__ = ["farthest_point_order", "fibonacci_sphere", "primitive_area", "primitive_points", "primitive_grid",
+           "sample_surface_points"]
 
 
 def farthest_point_order(points: np.ndarray, k: int, *, start: int = 0) -> np.ndarray:
@@ -159,3 +167,21 @@ def _box_grid(half: np.ndarray, spacing: float):
             pts.append(p)
             nrms.append(n)
     return np.concatenate(pts), np.concatenate(nrms)
+
+
+
+def sample_surface_points(obj: ObjectAsset, n: int, *, seed: int = 0, oversample: int = 10) -> np.ndarray:
+    """(n, 3) float32 [m] surface points, spread out: farthest-point sampling of an area-uniform sample of n*oversample.
+
+    Deterministic for a given seed. The first kept point is the first of the random sample.
+    """
+    import trimesh
+
+    if isinstance(n, bool) or int(n) != n or int(n) < 1:
+        raise InputError("n", f"the number of surface points must be a positive integer, got {n!r}")
+    if isinstance(oversample, bool) or int(oversample) != oversample or int(oversample) < 1:
+        raise InputError("oversample", f"must be a positive integer, got {oversample!r}")
+    n, oversample = int(n), int(oversample)
+    dense, _ = trimesh.sample.sample_surface(obj.trimesh, n * oversample, seed=seed)
+    dense = np.asarray(dense, dtype=np.float64)
+    return dense[farthest_point_order(dense, n)].astype(np.float32)

@@ -6,7 +6,8 @@ import trimesh
 
 from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
-from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.objects import load_object
+from dgn_warp.sampling import sample_surface_points
 from dgn_warp.pipeline.validator import Validator
 from dgn_warp.pose import grasps_from_poses, split_pose
 from dgn_warp.random_streams import GraspKeys

@@ -57,7 +57,7 @@ def test_cheap_topology_agrees_with_trimesh(build, tmp_path):
     """load_object decides its repair on mesh_topology (a fraction of trimesh's memory); it must agree."""
     import trimesh
 
-    from dgn_warp.objects import mesh_topology
+    from dgn_warp.mesh_topology import mesh_topology
 
     mesh = trimesh.load(build(str(tmp_path)), force="mesh", process=False)
     mesh.merge_vertices()  # as load_object's cleaning does: files store unmerged seams
@@ -75,7 +75,8 @@ def test_cheap_convex_hull_is_trimeshs_hull(source, tmp_path):
     """Initialization samples palm anchors on convex_hull_mesh; it must be trimesh's hull, face for face."""
     import trimesh
 
-    from dgn_warp.objects import convex_hull_mesh, load_object
+    from dgn_warp.convex_parts import convex_hull_mesh
+    from dgn_warp.objects import load_object
 
     if source not in ("mug", "bottle", "plate", "box", "cylinder", "sphere"):
         source = _mesh_path(source, str(tmp_path))

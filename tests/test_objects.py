@@ -9,13 +9,9 @@ import pytest
 import trimesh
 
 from dgn_warp.errors import InputError
-from dgn_warp.objects import (
-    ObjectAsset,
-    builtin_objects,
-    convex_decomposition,
-    load_object,
-    sample_surface_points,
-)
+from dgn_warp.convex_parts import convex_decomposition
+from dgn_warp.objects import ObjectAsset, builtin_objects, load_object
+from dgn_warp.sampling import sample_surface_points
 
 FORMATS = ("obj", "stl", "ply", "off", "glb")
 

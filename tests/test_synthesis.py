@@ -8,7 +8,8 @@ from dgn_warp.annealing import AnnealingConfig
 from dgn_warp.config import SynthesisConfig
 from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.objects import load_object, sample_surface_points
+from dgn_warp.objects import load_object
+from dgn_warp.sampling import sample_surface_points
 from dgn_warp.pose import grasp_poses, split_pose
 from dgn_warp.pipeline.synthesizer import synthesize
 

@@ -83,7 +83,7 @@ class Synthesizer:
 
     def __init__(self, hand: HandModel, obj, config: SynthesisConfig = SynthesisConfig(), *, device=None,
                  code: str | None = None):
-        from dgn_warp.objects import sample_surface_points
+        from dgn_warp.sampling import sample_surface_points
 
         t0 = time.perf_counter()
         self.hand, self.obj, self.config = hand, obj, config

@@ -63,7 +63,7 @@ class Validator:
 
     ``q1_friction``: the friction coefficient of the Q1 computed for every selected grasp, None for no Q1.
     ``object_parts``: (vertices (K, 3) [m], faces (M, 3)) convex colliders (default: the object's cached CoACD
-    decomposition, :func:`dgn_warp.objects.convex_decomposition`). ``surface_points``: (P, 3) [m] object surface
+    decomposition, :func:`dgn_warp.convex_parts.convex_decomposition`). ``surface_points``: (P, 3) [m] object surface
     samples of the penetration gate (default: ``config.surface_points`` farthest-point samples, seed 0). Both are
     computed on first need, so a call that simulates nothing never decomposes the object.
     """
@@ -86,7 +86,7 @@ class Validator:
     def object_parts(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """The object's convex collision parts."""
         if self._parts is None:
-            from dgn_warp.objects import convex_decomposition
+            from dgn_warp.convex_parts import convex_decomposition
 
             self._parts = convex_decomposition(self.obj, threshold=self.config.coacd_threshold,
                                                max_parts=self.config.coacd_max_parts)
@@ -95,7 +95,7 @@ class Validator:
     def _object(self):
         if self._object_arrays is None:
             from dgn_warp.object_arrays import ObjectArrays
-            from dgn_warp.objects import sample_surface_points
+            from dgn_warp.sampling import sample_surface_points
 
             points = self._surface_points
             if points is None:
