@@ -65,7 +65,9 @@ def main() -> None:
 
     wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
-    from dgn_warp.dataset import DatasetConfig, RunnerConfig, build_dataset, parse_scales
+    from dgn_warp.dataset.build import build_dataset
+    from dgn_warp.dataset.config import DatasetConfig, RunnerConfig
+    from dgn_warp.dataset.inputs import parse_scales
     from dgn_warp.devices import resolve_device
     from dgn_warp.warmup import compile_kernels
 

@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("inputs", nargs="+", metavar="MESH_OR_DIR",
                    help="mesh files, folders of meshes, text files listing them, or built-in object names")
     d.add_argument("--out", required=True, help="the dataset folder (created; re-running resumes it)")
-    from dgn_warp.dataset import DEXGRASPNET_SCALES  # standard library only: cheap to import here
+    from dgn_warp.dataset.config import DEXGRASPNET_SCALES  # standard library only: cheap to import here
 
     d.add_argument("--scales", default=",".join(f"{s:g}" for s in DEXGRASPNET_SCALES),
                    help="object scales [m], comma-separated (the default is DexGraspNet's)")
@@ -417,7 +417,7 @@ def _is_dataset_folder(path: str) -> bool:
 
 
 def _eval_dataset(a) -> int:
-    from dgn_warp.dataset import evaluate_dataset
+    from dgn_warp.dataset.export import evaluate_dataset
     from dgn_warp.io_utils import check_writable
     from dgn_warp.metrics import format_table
 
@@ -431,7 +431,7 @@ def _eval_dataset(a) -> int:
 
 
 def _convert_dataset(a) -> int:
-    from dgn_warp.dataset import export_dexgraspnet
+    from dgn_warp.dataset.export import export_dexgraspnet
     from dgn_warp.io_utils import check_writable
 
     if os.path.exists(a.output) and not os.path.isdir(a.output):
@@ -600,8 +600,10 @@ def cmd_convert(a) -> int:
 
 
 def cmd_dataset(a) -> int:
-    from dgn_warp.dataset import (DatasetConfig, JobStatus, RunnerConfig, WorkerDied, auto_workers, build_dataset,
-                                  parse_scales, parse_workers, summary_table)
+    from dgn_warp.dataset.build import build_dataset, summary_table
+    from dgn_warp.dataset.config import DatasetConfig, JobStatus, RunnerConfig
+    from dgn_warp.dataset.inputs import auto_workers, parse_scales, parse_workers
+    from dgn_warp.dataset.workers import WorkerDied
 
     config = DatasetConfig(scales=parse_scales(a.scales), grasps=a.grasps, steps=a.steps, seed=a.seed,
                            batch_size=a.batch_size, validate=a.validate, hand=a.hand)

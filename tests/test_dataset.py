@@ -15,7 +15,10 @@ import time
 import numpy as np
 import pytest
 
-from dgn_warp import dataset as ds
+from dgn_warp.dataset import build, export, workers
+from dgn_warp.dataset import config as dataset_config
+from dgn_warp.dataset import inputs as dataset_inputs
+from dgn_warp.dataset import records as dataset_records
 from dgn_warp.cli import main as cli_main
 from dgn_warp.errors import InputError
 
@@ -42,8 +45,8 @@ def meshes(tmp_path_factory):
 def reference(meshes, tmp_path_factory):
     """The straight run: one worker, every job's grasps in one batch, inputs in folder order."""
     out = tmp_path_factory.mktemp("reference")
-    run = ds.build_dataset([str(meshes)], ds.DatasetConfig(**SETTINGS), str(out),
-                           ds.RunnerConfig(workers=1, progress=False))
+    run = build.build_dataset([str(meshes)], dataset_config.DatasetConfig(**SETTINGS), str(out),
+                           dataset_config.RunnerConfig(workers=1, progress=False))
     return run
 
 
@@ -68,7 +71,7 @@ def assert_same_dataset(out, reference):
     assert sorted(mine) == sorted(theirs)
     for rel in theirs:
         assert mine[rel] == theirs[rel], f"{rel} differs"
-    assert result_fields(ds.read_records(str(out))) == result_fields(reference.records)
+    assert result_fields(dataset_records.read_records(str(out))) == result_fields(reference.records)
 
 
 def test_reference_run_records_every_job_and_the_broken_mesh(reference, meshes):
@@ -87,7 +90,7 @@ def test_reference_run_records_every_job_and_the_broken_mesh(reference, meshes):
                                "kept": sum(r["kept"] for r in recs.values() if r["status"] == "done"),
                                "validated_strict": 0, "validated_paper": 0}
     assert index["settings"] == recs["ball_scale0.06"]["settings"]
-    table = ds.summary_table(reference)
+    table = build.summary_table(reference)
     assert "broken_scale0.06: failed" in table and "total" in table
 
 
@@ -119,13 +122,13 @@ def test_dexgraspnet_layout_and_dataset_evaluation(reference, shadow, tmp_path):
     from dgn_warp.reference_format import load_reference
     from dgn_warp.stages import read_grasp_stage
 
-    paths = ds.export_dexgraspnet(reference.out, str(tmp_path / "dexgraspnet"), which=ds.GraspSelection.ALL)
+    paths = export.export_dexgraspnet(reference.out, str(tmp_path / "dexgraspnet"), which=export.GraspSelection.ALL)
     assert sorted(os.path.basename(p) for p in paths) == ["ball.npy", "brick.npy"]
     back, scales = load_reference(str(tmp_path / "dexgraspnet" / "ball.npy"), shadow)
     np.testing.assert_allclose(scales, [0.06] * 3 + [0.1] * 3)
     stored, _ = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.1"]["stage"]))
     np.testing.assert_allclose(back.joint_positions[3:], stored.joint_positions, atol=1e-6)
-    rows, sheets = ds.evaluate_dataset(reference.out, sheet_count=2)
+    rows, sheets = export.evaluate_dataset(reference.out, sheet_count=2)
     assert [label for label, _ in rows] == ["ball", "brick", "total"]
     assert [row["n"] for _, row in rows] == [6.0, 6.0, 12.0]
     assert sorted(os.path.basename(p) for p in sheets) == ["ball.png", "brick.png"]
@@ -134,8 +137,8 @@ def test_dexgraspnet_layout_and_dataset_evaluation(reference, shadow, tmp_path):
 
 def test_two_workers_small_batches_and_another_job_order_give_the_same_bits(reference, meshes, tmp_path):
     inputs = [str(meshes / "broken.obj"), str(meshes / "brick.obj"), str(meshes / "ball.stl")]  # reversed
-    run = ds.build_dataset(inputs, ds.DatasetConfig(**SETTINGS, batch_size=2), str(tmp_path),
-                           ds.RunnerConfig(workers=2, progress=False))
+    run = build.build_dataset(inputs, dataset_config.DatasetConfig(**SETTINGS, batch_size=2), str(tmp_path),
+                           dataset_config.RunnerConfig(workers=2, progress=False))
     assert len(run.ran) == 6
     assert_same_dataset(tmp_path, reference)
 
@@ -143,7 +146,7 @@ def test_two_workers_small_batches_and_another_job_order_give_the_same_bits(refe
 def _finished_files(out):
     """(inode, mtime) of every record whose job is finished: a resumed run must leave these untouched."""
     return {k: (os.stat(p).st_ino, os.stat(p).st_mtime_ns)
-            for k, p in ((k, os.path.join(out, "jobs", f"{k}.json")) for k in ds.read_records(str(out)))}
+            for k, p in ((k, os.path.join(out, "jobs", f"{k}.json")) for k in dataset_records.read_records(str(out)))}
 
 
 def _assert_nothing_partial(out, reference):
@@ -209,8 +212,8 @@ def test_ray_tasks_give_the_same_bits_as_the_pool(reference, meshes, tmp_path):
     import ray  # installed with the test extra
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        run = ds.build_dataset([str(meshes)], ds.DatasetConfig(**SETTINGS), str(tmp_path),
-                               ds.RunnerConfig(ray_address="auto", progress=False))
+        run = build.build_dataset([str(meshes)], dataset_config.DatasetConfig(**SETTINGS), str(tmp_path),
+                               dataset_config.RunnerConfig(ray_address="auto", progress=False))
     finally:
         ray.shutdown()
     assert len(run.ran) == 6
@@ -279,26 +282,26 @@ def test_other_settings_into_a_finished_folder_are_refused(reference, meshes, ca
 
 
 def test_gpu_workers_are_dealt_one_device_each_and_pinned_before_warp_starts(monkeypatch):
-    assert ds.device_slots("cpu", 2, gpu_count=0) == ["cpu", "cpu"]
-    assert ds.device_slots("cuda", 8, gpu_count=8) == [str(i) for i in range(8)]
-    assert ds.device_slots("cuda", 3, gpu_count=2, visible="4,6") == ["4", "6", "4"]
-    assert ds.device_slots("cuda:1", 2, gpu_count=2, visible="4,6") == ["6", "6"]
+    assert workers.device_slots("cpu", 2, gpu_count=0) == ["cpu", "cpu"]
+    assert workers.device_slots("cuda", 8, gpu_count=8) == [str(i) for i in range(8)]
+    assert workers.device_slots("cuda", 3, gpu_count=2, visible="4,6") == ["4", "6", "4"]
+    assert workers.device_slots("cuda:1", 2, gpu_count=2, visible="4,6") == ["6", "6"]
     with pytest.raises(InputError):
-        ds.device_slots("cuda", 1, gpu_count=0)
+        workers.device_slots("cuda", 1, gpu_count=0)
     # what a worker process does with its slot: it sees only that GPU, as cuda:0
-    monkeypatch.setattr(ds, "_worker_device", "cpu")
+    monkeypatch.setattr(workers, "_worker_device", "cpu")
     monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "0,1")
     slots = queue.Queue()
     slots.put("1")
-    ds._init_worker(slots)
-    assert os.environ["CUDA_VISIBLE_DEVICES"] == "1" and ds._worker_device == "cuda:0"
-    assert ds.auto_workers("cpu") == len(os.sched_getaffinity(0))
+    workers._init_worker(slots)
+    assert os.environ["CUDA_VISIBLE_DEVICES"] == "1" and workers._worker_device == "cuda:0"
+    assert dataset_inputs.auto_workers("cpu") == len(os.sched_getaffinity(0))
 
 
 def test_a_spawned_worker_can_pin_its_gpu_because_nothing_before_the_initializer_imports_warp():
-    # spawn imports the driver's main module and dgn_warp.dataset before the pool initializer runs; if either
+    # spawn imports the driver's main module and dgn_warp.dataset.workers before the pool initializer runs; if either
     # imported Warp, CUDA would be initialized before CUDA_VISIBLE_DEVICES is set and every worker would see all GPUs
-    probe = "import sys, dgn_warp.cli, dgn_warp.dataset; print(sorted(m for m in sys.modules if m.startswith('warp')))"
+    probe = "import sys, dgn_warp.cli, dgn_warp.dataset.workers; print(sorted(m for m in sys.modules if m.startswith('warp')))"
     p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stdout.strip() == "[]", p.stdout + p.stderr
 

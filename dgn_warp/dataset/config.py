@@ -1,0 +1,74 @@
+"""What a dataset run computes (DatasetConfig), how it runs (RunnerConfig), and its unit of work (Job).
+
+Standard library only, so the CLI's parser can read the default scales cheaply.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import hashlib
+import os
+
+DEXGRASPNET_SCALES = (0.06, 0.08, 0.1, 0.12, 0.15)  # [m] the reference dataset's object scales
+
+
+class JobStatus(str, enum.Enum):
+    DONE = "done"  # stage written
+    FAILED = "failed"  # the input is at fault (a broken mesh): recorded, and not retried
+    ERROR = "error"  # anything else went wrong: recorded, and retried by the next run
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class DatasetConfig:
+    """What every job computes. Two runs into one folder must agree on all of it (see :meth:`settings`)."""
+
+    scales: tuple[float, ...] = DEXGRASPNET_SCALES  # [m] object radius after normalization
+    grasps: int = 64  # grasps per (object, scale)
+    steps: int = 6000  # optimizer steps (the reference's 6000)
+    seed: int = 0
+    batch_size: int | None = None  # grasps optimized together; None: all of a job at once. Results do not change.
+    validate: bool = False  # simulate the filter-passing grasps in Newton and store the results
+    hand: str = "shadow"  # a built-in hand name or a hand spec .json
+
+    def settings(self) -> dict:
+        """The settings a job's result depends on, as recorded in its record (the batch size is not one)."""
+        from dgn_warp import __version__
+
+        hand, spec_hash = self.hand, None
+        if hand.endswith(".json") and os.path.isfile(hand):  # a spec file: its content decides the hand
+            with open(hand, "rb") as f:
+                hand, spec_hash = os.path.abspath(hand), hashlib.sha256(f.read()).hexdigest()
+        return {"grasps": self.grasps, "steps": self.steps, "seed": self.seed, "validate": self.validate,
+                "hand": hand, "hand_sha256": spec_hash, "dgn_warp_version": __version__}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RunnerConfig:
+    """How the jobs are run. None of this changes the results."""
+
+    workers: int = 1  # worker processes (ignored with Ray, which places tasks itself)
+    device: str = "cpu"  # cpu, cuda (one worker per visible GPU, round robin) or cuda:N
+    ray_address: str | None = None  # None: the local process pool; "local", "auto" or a cluster address
+    progress: bool = True
+    retry_failed: bool = False  # redo jobs recorded as FAILED too (ERROR jobs are always redone)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Job:
+    object_code: str  # the mesh file's name without extension (keys its random streams)
+    mesh: str  # absolute mesh path, or a built-in object name
+    scale: float  # [m]
+
+    @property
+    def id(self) -> str:
+        return f"{self.object_code}_scale{self.scale:g}"
+
+    @property
+    def stage_path(self) -> str:
+        """Relative to the dataset folder."""
+        return f"stages/{self.object_code}/{self.id}.usda"
+
+    @property
+    def record_path(self) -> str:
+        return f"jobs/{self.id}.json"
