@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import zipfile
 
 from typing import TYPE_CHECKING
 
@@ -55,10 +56,9 @@ def convex_decomposition(
 
     import coacd
 
-    try:
-        coacd.set_log_level("error")  # CoACD logs every iteration at info level
-    except Exception:  # older builds without the setter: noisy but harmless
-        pass
+    set_log_level = getattr(coacd, "set_log_level", None)  # older builds have none: noisy but harmless
+    if set_log_level is not None:
+        set_log_level("error")  # CoACD logs every iteration at info level
     mesh = coacd.Mesh(np.ascontiguousarray(obj.vertices, dtype=np.float64), np.ascontiguousarray(obj.faces, np.int32))
     # seed fixed: the cache key assumes the same input gives the same parts
     result = coacd.run_coacd(mesh, threshold=threshold, max_convex_hull=max_parts, seed=0)
@@ -83,7 +83,7 @@ def _read_parts(path: str) -> list[tuple[np.ndarray, np.ndarray]] | None:
             (v.astype(np.float64), f.astype(np.int32))
             for v, f in zip(np.split(vertices, v_split), np.split(faces, f_split))
         ]
-    except Exception as exc:  # a truncated or foreign file: recompute and overwrite
+    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as exc:  # truncated or foreign: recompute
         log.warning("ignoring unreadable CoACD cache %s (%s)", path, short_reason(exc))
         return None
 

@@ -61,5 +61,5 @@ def resolve_device(name: str | None):
         raise InputError(f"--device {name}", "unknown device; use cpu, cuda or cuda:N")
     try:
         return wp.get_device(name)
-    except Exception as e:  # warp raises RuntimeError/ValueError for bad ordinals
+    except (RuntimeError, ValueError) as e:  # what Warp raises for a bad ordinal
         raise InputError(f"--device {name}", str(e)) from None

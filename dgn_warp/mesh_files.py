@@ -16,10 +16,23 @@ from dgn_warp.errors import InputError, short_reason
 SUPPORTED_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb")
 
 
-def read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) float64 and faces (F, 3) int64 exactly as in the file (no processing)."""
+def load_trimesh(path: str, *, what: str = "mesh", **options):
+    """``trimesh.load(path, **options)``, its failure one InputError naming the file ("cannot read <what> (...)").
+
+    Every mesh file the project reads is parsed here. trimesh and the loaders behind it raise whatever their parser
+    meets in a broken file (IndexError, ValueError, struct.error, zipfile.BadZipFile, pycollada's DaeError, ...), so
+    this is the one except that takes any Exception: whatever the parse raises means the file cannot be read.
+    """
     import trimesh
 
+    try:
+        return trimesh.load(path, **options)
+    except Exception as exc:  # see the docstring: a parse failure of any type
+        raise InputError(path, f"cannot read {what} ({short_reason(exc)})") from exc
+
+
+def read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) float64 and faces (F, 3) int64 exactly as in the file (no processing)."""
     if not os.path.exists(path):
         hint = ""
         if os.sep not in path and not os.path.splitext(path)[1]:
@@ -36,19 +49,19 @@ def read_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(path, "empty mesh (the file is empty)")
     if ext == ".stl":
         _check_stl(path)
+    # force="mesh" concatenates every geometry of a scene (GLB) with its transform applied
+    loaded = load_trimesh(path, file_type=ext[1:], force="mesh", process=False)
     try:
-        # force="mesh" concatenates every geometry of a scene (GLB) with its transform applied
-        loaded = trimesh.load(path, file_type=ext[1:], force="mesh", process=False)
         vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
         faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
-    except Exception as exc:  # trimesh raises anything from IndexError to struct.error on broken files
+    except (TypeError, ValueError) as exc:  # arrays of the wrong shape or type
         raise InputError(path, f"cannot read mesh ({short_reason(exc)})") from exc
     if len(faces) == 0:
         points = len(vertices)
         if points == 0:  # force="mesh" turns a point cloud into an empty mesh: look at what the file really holds
             try:
-                points = len(getattr(trimesh.load(path, file_type=ext[1:], process=False), "vertices", ()))
-            except Exception:  # unreadable as anything: reported as empty below
+                points = len(getattr(load_trimesh(path, file_type=ext[1:], process=False), "vertices", ()))
+            except InputError:  # unreadable as anything: reported as empty below
                 points = 0
         if points:
             raise InputError(path, f"no triangles, only {points} points (a point cloud?); dgn-warp needs a "

@@ -82,11 +82,10 @@ def manifold_from(vertices, faces, *, merge: bool):
     )
     if merge:
         mesh.merge()
+    # manifold3d >= 4 raises ManifoldError where 3.x returned a bad status() (and has no such class: catch nothing)
     try:
         result = manifold3d.Manifold(mesh)
-    except Exception as exc:  # manifold3d >= 4 raises ManifoldError where 3.x returned a bad status()
-        if type(exc).__name__ != "ManifoldError":
-            raise
+    except getattr(manifold3d, "ManifoldError", ()):
         return None
     if result.status() != manifold3d.Error.NoError or result.is_empty() or result.volume() <= 0.0:
         return None

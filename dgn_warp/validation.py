@@ -1,5 +1,8 @@
-"""Physics validation of grasps in Newton: the reference protocol (pre-squeeze, gravity along the 6 axis directions,
-100 steps) plus a strict displacement criterion.
+"""Physics validation of grasps in Newton, its definition and settings: the reference protocol (pre-squeeze,
+gravity along the 6 axis directions, 100 steps) plus a strict displacement criterion, the protocols and solvers to
+choose from, and :class:`ValidationConfig`. It runs in :class:`dgn_warp.pipeline.validator.Validator` (steps 1 and
+4) and :class:`dgn_warp.validation_runner.WorldRunner` (steps 2 and 3, on a model from
+:mod:`dgn_warp.validation_scene`).
 
 Protocol, per grasp (see ``../shared/docs/method.md``):
 

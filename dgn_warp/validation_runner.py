@@ -31,12 +31,12 @@ GRAVITY_DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0,
 
 @dataclasses.dataclass
 class RunResult:
-    """Per grasp (G) and gravity direction (6)."""
+    """Per grasp (N) and gravity direction (6)."""
 
-    displacement: np.ndarray  # (G, 6) [m]
-    rotation: np.ndarray  # (G, 6) [deg]
-    distance: np.ndarray  # (G, 6) [m] smallest hand-object distance at the end
-    targets: np.ndarray  # (G, J) [rad] the pre-squeezed PD targets
+    displacement: np.ndarray  # (N, 6) [m]
+    rotation: np.ndarray  # (N, 6) [deg]
+    distance: np.ndarray  # (N, 6) [m] smallest hand-object distance at the end
+    targets: np.ndarray  # (N, J) [rad] the pre-squeezed PD targets
 
 
 class WorldRunner:
@@ -99,27 +99,27 @@ class WorldRunner:
     # -- per-grasp host work
 
     def presqueeze(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray):
-        """(G, J) squeeze PD targets (see the module docstring, step 2), and the (G, J) pregrasp joints where
+        """(N, J) squeeze PD targets (see the module docstring, step 2), and the (N, J) pregrasp joints where
         ``pregrasp_distance`` > 0 (else None)."""
-        hand, G, P = self.hand, len(joints), len(self.s_link)
-        R, p = link_transforms(hand, joints)  # (G, L, 3, 3), (G, L, 3)
+        hand, N, P = self.hand, len(joints), len(self.s_link)
+        R, p = link_transforms(hand, joints)  # (N, L, 3, 3), (N, L, 3)
         pts_palm = np.einsum("gpij,pj->gpi", R[:, self.s_link], self.s_point) + p[:, self.s_link]
         pts_obj = np.einsum("gij,gpj->gpi", R_root, pts_palm) + t_root[:, None, :]
         q = wp.array(pts_obj.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=self.device)
-        dist = wp.zeros(G * P, dtype=float, device=self.device)
-        nrm = wp.zeros(G * P, dtype=wp.vec3, device=self.device)
+        dist = wp.zeros(N * P, dtype=float, device=self.device)
+        nrm = wp.zeros(N * P, dtype=wp.vec3, device=self.device)
         far = self.config.contact_threshold + 0.01
-        wp.launch(object_sdf_points, dim=G * P, inputs=[self.obj.mesh.id, q, far, self.obj.winding],
+        wp.launch(object_sdf_points, dim=N * P, inputs=[self.obj.mesh.id, q, far, self.obj.winding],
                   outputs=[dist, nrm], device=self.device)
-        dist = dist.numpy().reshape(G, P)
-        nrm = nrm.numpy().reshape(G, P, 3)
+        dist = dist.numpy().reshape(N, P)
+        nrm = nrm.numpy().reshape(N, P, 3)
         # per link, the closest of its samples in each grasp; the link touches when that one is within the threshold
         links = np.unique(self.s_link)
-        ar = np.arange(G)
+        ar = np.arange(N)
         closest = np.stack([np.flatnonzero(self.s_link == link)[np.argmin(dist[:, self.s_link == link], axis=1)]
-                            for link in links], 1)  # (G, C) sample indices
+                            for link in links], 1)  # (N, C) sample indices
         touching = dist[ar[:, None], closest] <= self.config.contact_threshold
-        points = self.s_point[closest]  # (G, C, 3) link frame
+        points = self.s_point[closest]  # (N, C, 3) link frame
         normals = np.einsum("gji,gcj->gci", R_root, nrm[ar[:, None], closest])  # object frame -> palm frame
         squeeze = presqueeze_targets_batched(hand, joints, touching, links, points, normals, self.config.squeeze_depth)
         if self.config.pregrasp_distance <= 0:
@@ -129,20 +129,20 @@ class WorldRunner:
                                                    -self.config.pregrasp_distance)
 
     def run(self, R_root: np.ndarray, t_root: np.ndarray, joints: np.ndarray) -> RunResult:
-        """Simulate G grasps (palm rotation (G, 3, 3) and position (G, 3) in the object frame, joints (G, J))."""
-        G = len(joints)
+        """Simulate N grasps (palm rotation (N, 3, 3) and position (N, 3) in the object frame, joints (N, J))."""
+        N = len(joints)
         targets, pregrasp = self.presqueeze(R_root, t_root, joints)
         # world layout: the object at the inverse root pose, gravity in the palm frame
         R_obj = np.transpose(R_root, (0, 2, 1))
         p_obj = -np.einsum("gij,gj->gi", R_obj, t_root)
         quat_obj = matrix_to_quat(R_obj)  # xyzw
         grav = self.config.gravity * np.einsum("gji,dj->gdi", R_root, GRAVITY_DIRECTIONS)  # R_root^T g_d
-        gi_all = np.repeat(np.arange(G), 6)  # world order: grasp-major, then the 6 directions
-        di_all = np.tile(np.arange(6), G)
-        flat = np.full((3, G * 6), np.inf)  # displacement, rotation, distance per (grasp, direction)
+        gi_all = np.repeat(np.arange(N), 6)  # world order: grasp-major, then the 6 directions
+        di_all = np.tile(np.arange(6), N)
+        flat = np.full((3, N * 6), np.inf)  # displacement, rotation, distance per (grasp, direction)
         W = self.world_count
-        for s in range(0, G * 6, W):
-            n = min(W, G * 6 - s)
+        for s in range(0, N * 6, W):
+            n = min(W, N * 6 - s)
             pad = np.full(W - n, s + n - 1)  # pad: repeat the last world, ignore it
             sel = np.concatenate([np.arange(s, s + n), pad])
             gi, di = gi_all[sel], di_all[sel]
@@ -150,7 +150,7 @@ class WorldRunner:
                                  None if pregrasp is None else pregrasp[gi])
             for k in range(3):
                 flat[k, s:s + n] = res[k][:n]
-        disp, rot, dist = (f.reshape(G, 6) for f in flat)
+        disp, rot, dist = (f.reshape(N, 6) for f in flat)
         return RunResult(displacement=disp, rotation=rot, distance=dist, targets=targets)
 
     # -- the simulation of one batch of worlds
@@ -260,6 +260,6 @@ class WorldRunner:
             with wp.ScopedCapture(device=self.device) as cap:
                 self._final_state = self._simulation_loop()
             return cap.graph
-        except Exception as exc:  # a solver that synchronizes with the host inside its step cannot be captured
+        except RuntimeError as exc:  # Warp's capture error: a solver that syncs with the host inside its step
             log.warning("validation: CUDA graph capture failed (%s); stepping without a graph", exc)
             return False

@@ -58,7 +58,7 @@ def point_jacobian(hand: HandModel, joints: np.ndarray, link: int, point: np.nda
 
 
 def _point_jacobians(hand: HandModel, R: np.ndarray, p: np.ndarray, link: int, points: np.ndarray) -> np.ndarray:
-    """(G, 3, J) point Jacobians of ``points`` (G, 3) on ``link``, given link transforms R (G, L, 3, 3), p (G, L, 3)."""
+    """(N, 3, J) point Jacobians of ``points`` (N, 3) on ``link``, given link transforms R (N, L, 3, 3), p (N, L, 3)."""
     x = np.einsum("gij,gj->gi", R[:, link], points) + p[:, link]
     J = np.zeros((len(points), 3, hand.num_joints))
     i = link
@@ -89,22 +89,22 @@ def presqueeze_targets(hand: HandModel, joints: np.ndarray, contact_links: np.nd
 def presqueeze_targets_batched(hand: HandModel, joints: np.ndarray, contact_mask: np.ndarray,
                                contact_links: np.ndarray, contact_points: np.ndarray, contact_normals: np.ndarray,
                                depth: float) -> np.ndarray:
-    """PD targets (G, J) [rad]: per grasp, one least-squares Jacobian step that moves each contacting link's contact
+    """PD targets (N, J) [rad]: per grasp, one least-squares Jacobian step that moves each contacting link's contact
     point ``depth`` [m] further into the object along the object's outward normal.
 
-    ``joints`` (G, J) [rad]; ``contact_links`` (C,) candidate links; ``contact_mask`` (G, C) which of them touch in
-    each grasp; ``contact_points`` (G, C, 3) [m] in the link frames; ``contact_normals`` (G, C, 3) the object's
+    ``joints`` (N, J) [rad]; ``contact_links`` (C,) candidate links; ``contact_mask`` (N, C) which of them touch in
+    each grasp; ``contact_points`` (N, C, 3) [m] in the link frames; ``contact_normals`` (N, C, 3) the object's
     outward unit normals in the palm frame. Row c of grasp g's system is ``n_c . (J_c dq) = -depth``; the minimum-norm
     solution only moves joints on the contacting chains. Rows of links without joints (such as the palm) and of
     links not touching are zero, which leaves the minimum-norm solution unchanged. The result is clipped to the
     joint limits. Vectorized over grasps: the per-grasp solve is one batched pseudo-inverse.
     """
     q = np.asarray(joints, dtype=np.float64)
-    G, C = q.shape[0], len(contact_links)
+    N, C = q.shape[0], len(contact_links)
     if C == 0:
         return np.clip(q, hand.joint_lower, hand.joint_upper)
     R, p = link_transforms(hand, q)
-    A = np.zeros((G, C, hand.num_joints))
+    A = np.zeros((N, C, hand.num_joints))
     for c, link in enumerate(contact_links):
         Jc = _point_jacobians(hand, R, p, int(link), contact_points[:, c])
         A[:, c] = np.einsum("gi,gij->gj", contact_normals[:, c], Jc)

@@ -26,7 +26,7 @@ def kernels_cached(device) -> bool:
     block_dim = 1 if device.is_cpu else None
     try:
         folders = [wp.get_module(m.__name__).get_module_identifier(block_dim) for m in _synthesis_modules()]
-    except Exception:  # a Warp without these methods: we cannot tell, so say nothing rather than something false
+    except AttributeError:  # a Warp without these methods: we cannot tell, so say nothing rather than something false
         return True
     return all(os.path.isdir(os.path.join(wp.config.kernel_cache_dir, f)) for f in folders)
 

@@ -107,16 +107,13 @@ def _read_file_kinematics(spec: dict, spec_path: str) -> dict:
 
 
 def _load_visuals(kin: dict, spec_path: str) -> tuple[VisualMesh, ...]:
-    import trimesh
+    from dgn_warp.mesh_files import load_trimesh
 
     from .kinematics import quat_to_matrix
 
     out = []
     for v in kin["visual_refs"]:
-        try:
-            mesh = trimesh.load(v["file"], force="mesh")
-        except Exception as e:  # trimesh raises many types
-            raise InputError(v["file"], f"cannot read visual mesh ({e})") from None
+        mesh = load_trimesh(v["file"], what="visual mesh", force="mesh")
         R = quat_to_matrix(np.roll(v["quat"], -1))
         verts = (np.asarray(mesh.vertices) * v["scale"]) @ R.T + v["pos"]
         out.append(VisualMesh(link=v["link"], name=v["name"], vertices=verts.astype(np.float32),

@@ -67,18 +67,18 @@ def link_transforms(hand, joints: np.ndarray, root_rot: np.ndarray | None = None
                     root_pos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World rotation and position [m] of every link.
 
-    ``joints`` (J,) [rad] gives (L, 3, 3) and (L, 3); a batch (G, J) gives (G, L, 3, 3) and (G, L, 3), with
-    ``root_rot`` (3, 3) or (G, 3, 3) and ``root_pos`` (3,) or (G, 3). The batch is vectorized: one pass over the
-    links whatever G is.
+    ``joints`` (J,) [rad] gives (L, 3, 3) and (L, 3); a batch (N, J) gives (N, L, 3, 3) and (N, L, 3), with
+    ``root_rot`` (3, 3) or (N, 3, 3) and ``root_pos`` (3,) or (N, 3). The batch is vectorized: one pass over the
+    links whatever N is.
     """
     q = np.asarray(joints, dtype=np.float64)
     single = q.ndim == 1
     q = q.reshape(-1, q.shape[-1])
-    G, L = len(q), hand.num_links
-    R0 = np.broadcast_to(np.eye(3) if root_rot is None else np.asarray(root_rot, np.float64), (G, 3, 3))
-    p0 = np.broadcast_to(np.zeros(3) if root_pos is None else np.asarray(root_pos, np.float64), (G, 3))
-    R = np.zeros((G, L, 3, 3))
-    p = np.zeros((G, L, 3))
+    N, L = len(q), hand.num_links
+    R0 = np.broadcast_to(np.eye(3) if root_rot is None else np.asarray(root_rot, np.float64), (N, 3, 3))
+    p0 = np.broadcast_to(np.zeros(3) if root_pos is None else np.asarray(root_pos, np.float64), (N, 3))
+    R = np.zeros((N, L, 3, 3))
+    p = np.zeros((N, L, 3))
     for i in range(L):
         par = hand.link_parent[i]
         Rp, pp = (R0, p0) if par < 0 else (R[:, par], p[:, par])
@@ -86,7 +86,7 @@ def link_transforms(hand, joints: np.ndarray, root_rot: np.ndarray | None = None
         pi = pp + Rp @ np.asarray(hand.link_offset_pos[i], np.float64)
         j = hand.link_joint[i]
         if j >= 0:
-            Rj = axis_angle_matrix(hand.joint_axis[j], q[:, j])  # (G, 3, 3)
+            Rj = axis_angle_matrix(hand.joint_axis[j], q[:, j])  # (N, 3, 3)
             a = np.asarray(hand.joint_pos[j], np.float64)
             pi = pi + np.einsum("gij,gj->gi", Ri, a - Rj @ a)
             Ri = Ri @ Rj

@@ -187,14 +187,11 @@ def fit_primitive(points: np.ndarray, shape: FitShape = FitShape.AUTO):
 
 
 def _mesh_points(refs) -> tuple[np.ndarray, list[str]]:
-    import trimesh
+    from dgn_warp.mesh_files import load_trimesh
 
     pts, files = [], []
     for v in refs:
-        try:
-            mesh = trimesh.load(v["file"], force="mesh")
-        except Exception as e:  # trimesh raises many types
-            raise InputError(v["file"], f"cannot read mesh ({' '.join(str(e).split())})") from None
+        mesh = load_trimesh(v["file"], force="mesh")
         verts = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(v.get("scale", [1, 1, 1]), dtype=np.float64)
         if len(verts) == 0:
             continue

@@ -379,12 +379,12 @@ def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None =
                 why = _readable_mesh(file)
                 pts = None
                 if why is None:
-                    try:
-                        import trimesh
+                    from dgn_warp.mesh_files import load_trimesh
 
-                        pts = np.asarray(trimesh.load(file, force="mesh").vertices, dtype=np.float64)
-                    except Exception as e:  # trimesh raises many types
-                        why = f"cannot read it ({_one_line(e)})"
+                    try:
+                        pts = np.asarray(load_trimesh(file, force="mesh").vertices, dtype=np.float64)
+                    except InputError as e:
+                        why = e.reason
                     else:
                         if len(pts) == 0 or not np.all(np.isfinite(pts)):
                             why = "it has no usable vertices"

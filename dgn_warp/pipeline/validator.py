@@ -207,7 +207,7 @@ class Validator:
                 g = todo[sub]
                 out.object_displacement[g] = res.displacement.max(1)
                 out.object_rotation[g] = res.rotation.max(1)
-                touching_dir = res.distance <= config.touch_distance  # (G, 6)
+                touching_dir = res.distance <= config.touch_distance  # (n, 6)
                 steady_dir = (res.displacement < config.max_displacement) & (res.rotation < config.max_rotation_deg)
                 out.direction_outcome[g] = (DIRECTION_TOUCHING * touching_dir + DIRECTION_STEADY * steady_dir)
                 ok_pen = ~(pen[sub] > config.max_penetration)
