@@ -104,17 +104,17 @@ class Annealer:
         n, D = self.pose.shape
         s_int, t_int = c.intervals()
         wp.launch(annealing_kernels.rmsprop_proposal, dim=(n, D), device=dev,
-                  inputs=[self.pose, self.grad, self.step_counter, c.step_size, c.step_decay, s_int, c.rmsprop_mu,
-                          e.hand.joint_lower, e.hand.joint_upper, c.project_joint_limits],
+                  inputs=[e.hand.joint_lower, e.hand.joint_upper, c.step_size, c.step_decay, s_int, c.rmsprop_mu,
+                          c.project_joint_limits, self.pose, self.grad, self.step_counter],
                   outputs=[self.ema, self.pose_prop])
         p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
         wp.launch(annealing_kernels.resample_contacts, dim=(n, c.n_contact), device=dev,
-                  inputs=[self.contacts, self.step_counter, self.resample_seed, c.resample_probability, p_end, c.steps,
-                          e.hand.cand_link.shape[0]], outputs=[self.contacts_prop])
+                  inputs=[c.resample_probability, p_end, c.steps, e.hand.cand_link.shape[0], self.contacts,
+                          self.step_counter, self.resample_seed], outputs=[self.contacts_prop])
         self._evaluate_proposal()
         wp.launch(annealing_kernels.metropolis_accept, dim=n, device=dev,
-                  inputs=[e.energy, self.pose_prop, self.pose_prop.grad, self.contacts_prop, self.step_counter,
-                          self.accept_seed, c.temperature, c.temperature_decay, t_int],
+                  inputs=[c.temperature, c.temperature_decay, t_int, e.energy, self.pose_prop, self.pose_prop.grad,
+                          self.contacts_prop, self.step_counter, self.accept_seed],
                   outputs=[self.current_energy, self.pose, self.grad, self.contacts, self.accepted])
         wp.launch(annealing_kernels.advance, dim=1, device=dev, outputs=[self.step_counter])
 

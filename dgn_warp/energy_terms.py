@@ -116,15 +116,15 @@ class Penetration(EnergyTerm):
         n, G, S, dev = e.n_grasp, e.num_geoms, e.num_spheres, e.device
         if not self.fused:
             wp.launch(energy_kernels.reverse_penetration, dim=(n, obj.surface_points.shape[0]), device=dev,
-                      inputs=[e.geom_rot, e.geom_pos, h.geom_type, h.geom_size, h.geom_bound, obj.surface_points],
+                      inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, e.geom_rot, e.geom_pos],
                       outputs=[value])
             wp.launch(energy_kernels.sphere_penetration, dim=(n, S), device=dev,
-                      inputs=[obj.mesh.id, e.sphere_pos, h.sphere_radius, obj.lower, obj.upper, e.bury_reach,
-                              obj.winding], outputs=[value])
+                      inputs=[obj.mesh.id, h.sphere_radius, obj.lower, obj.upper, e.bury_reach, obj.winding,
+                              e.sphere_pos], outputs=[value])
             return
         d_rot, d_pos, sphere_d_pos = buffers["d_rot"], buffers["d_pos"], buffers["sphere_d_pos"]
         wp.launch(energy_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
-                  inputs=[e.geom_rot, e.geom_pos, h.geom_type, h.geom_size, h.geom_bound, obj.surface_points],
+                  inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, e.geom_rot, e.geom_pos],
                   outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
             def reverse_backward():
@@ -133,8 +133,8 @@ class Penetration(EnergyTerm):
 
             tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
         wp.launch(energy_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
-                  inputs=[obj.mesh.id, e.sphere_pos, h.sphere_radius, obj.lower, obj.upper, e.bury_reach,
-                          obj.winding], outputs=[value, sphere_d_pos], record_tape=False)
+                  inputs=[obj.mesh.id, h.sphere_radius, obj.lower, obj.upper, e.bury_reach, obj.winding,
+                          e.sphere_pos], outputs=[value, sphere_d_pos], record_tape=False)
         if tape is not None:
             def sphere_backward():
                 wp.launch(energy_kernels.sphere_penetration_adjoint, dim=(n, S), device=dev,
@@ -160,7 +160,7 @@ class SelfPenetration(EnergyTerm):
         h = energy.hand
         if h.sphere_pairs.shape[0] > 0:
             wp.launch(energy_kernels.self_penetration, dim=(energy.n_grasp, h.sphere_pairs.shape[0]),
-                      device=energy.device, inputs=[energy.sphere_pos, h.sphere_radius, h.sphere_pairs],
+                      device=energy.device, inputs=[h.sphere_radius, h.sphere_pairs, energy.sphere_pos],
                       outputs=[value])
 
 
@@ -181,10 +181,10 @@ class JointLimits(EnergyTerm):
 
         h, n, dev = energy.hand, energy.n_grasp, energy.device
         wp.launch(energy_kernels.joint_limits, dim=(n, h.joint_lower.shape[0]), device=dev,
-                  inputs=[pose, h.joint_lower, h.joint_upper], outputs=[value])
+                  inputs=[h.joint_lower, h.joint_upper, pose], outputs=[value])
         if h.coupling_ratio.shape[0] > 0:
             wp.launch(energy_kernels.joint_couplings, dim=(n, h.coupling_ratio.shape[0]), device=dev,
-                      inputs=[pose, h.coupling_follower, h.coupling_leader, h.coupling_ratio, h.coupling_tolerance],
+                      inputs=[h.coupling_follower, h.coupling_leader, h.coupling_ratio, h.coupling_tolerance, pose],
                       outputs=[value])
 
 

@@ -75,21 +75,21 @@ class GraspEnergy:
         for a in self._accumulated:
             a.zero_()
         wp.launch(fk.forward_kinematics, dim=(n, self.num_links), device=dev,
-                  inputs=[pose, h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor],
+                  inputs=[h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor, pose],
                   outputs=[self.link_rot, self.link_pos])
         wp.launch(fk.geom_frames, dim=(n, self.num_geoms), device=dev,
-                  inputs=[self.link_rot, self.link_pos, h.geom_link, h.geom_rot, h.geom_pos],
+                  inputs=[h.geom_link, h.geom_rot, h.geom_pos, self.link_rot, self.link_pos],
                   outputs=[self.geom_rot, self.geom_pos])
         wp.launch(fk.points_on_links, dim=(n, self.num_spheres), device=dev,
-                  inputs=[self.link_rot, self.link_pos, h.sphere_link, h.sphere_center], outputs=[self.sphere_pos])
+                  inputs=[h.sphere_link, h.sphere_center, self.link_rot, self.link_pos], outputs=[self.sphere_pos])
         wp.launch(energy_kernels.contact_points, dim=(n, self.n_contact), device=dev,
-                  inputs=[self.obj.mesh.id, self.link_rot, self.link_pos, contact_idx, h.cand_link, h.cand_point,
-                          self.max_dist, self.obj.winding],
+                  inputs=[self.obj.mesh.id, h.cand_link, h.cand_point, self.max_dist, self.obj.winding,
+                          self.link_rot, self.link_pos, contact_idx],
                   outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum])
         for t in self.terms:
             t.launch(self, self.values[t.name], self.term_buffers[t.name], pose, contact_idx, tape)
         for t in self.terms:  # in the terms' order: it fixes the float rounding of the sum
-            wp.launch(energy_kernels.add_weighted, dim=n, device=dev, inputs=[self.values[t.name], t.weight],
+            wp.launch(energy_kernels.add_weighted, dim=n, device=dev, inputs=[t.weight, self.values[t.name]],
                       outputs=[self.energy])
         return self.energy
 
@@ -102,9 +102,9 @@ class GraspEnergy:
         h, n, dev = self.hand, self.n_grasp, self.device
         depth = wp.zeros(n, dtype=float, device=dev)
         wp.launch(penetration.hand_penetration_depth, dim=(n, self.obj.surface_points.shape[0]), device=dev,
-                  inputs=[self.geom_rot, self.geom_pos, h.geom_type, h.geom_size, self.obj.surface_points],
+                  inputs=[h.geom_type, h.geom_size, self.obj.surface_points, self.geom_rot, self.geom_pos],
                   outputs=[depth])
         wp.launch(penetration.sphere_depth, dim=(n, self.num_spheres), device=dev,
-                  inputs=[self.obj.mesh.id, self.sphere_pos, h.sphere_radius, self.obj.lower, self.obj.upper,
-                          self.bury_reach, self.obj.winding], outputs=[depth])
+                  inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.lower, self.obj.upper, self.bury_reach,
+                          self.obj.winding, self.sphere_pos], outputs=[depth])
         return depth.numpy()

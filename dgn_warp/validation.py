@@ -7,9 +7,9 @@ choose from, and :class:`ValidationConfig`. It runs in :class:`dgn_warp.pipeline
 Protocol, per grasp (see ``../shared/docs/method.md``):
 
 1. **Penetration.** The deepest point of the object's surface samples inside the hand (and hand spheres in the
-   object), from :meth:`dgn_warp.pipeline.validator.Validator.penetration_depth`. Above ``max_penetration`` (1 mm) the grasp fails
-   both criteria; by default it is then not simulated at all (``simulate_penetrating``), so its displacement and
-   rotation stay NaN.
+   object), from :meth:`dgn_warp.pipeline.validator.Validator.penetration_depth`. Above ``max_penetration`` (1 mm)
+   the grasp fails both criteria; by default it is then not simulated at all (``simulate_penetrating``), so its
+   displacement and rotation stay NaN.
 2. **Pre-squeeze.** For every link whose collision surface (samples ``sample_spacing`` apart) comes within
    ``contact_threshold`` (1 mm) of the object, its closest sample is pushed ``squeeze_depth`` (1 mm) further into
    the object along the object's outward normal there, by one least-squares Jacobian step on the joints (analytic

@@ -109,7 +109,7 @@ class WorldRunner:
         dist = wp.zeros(N * P, dtype=float, device=self.device)
         nrm = wp.zeros(N * P, dtype=wp.vec3, device=self.device)
         far = self.config.contact_threshold + 0.01
-        wp.launch(object_sdf_points, dim=N * P, inputs=[self.obj.mesh.id, q, far, self.obj.winding],
+        wp.launch(object_sdf_points, dim=N * P, inputs=[self.obj.mesh.id, far, self.obj.winding, q],
                   outputs=[dist, nrm], device=self.device)
         dist = dist.numpy().reshape(N, P)
         nrm = nrm.numpy().reshape(N, P, 3)
@@ -204,14 +204,15 @@ class WorldRunner:
         else:
             final = self._simulation_loop()
         s0 = final
-        wp.launch(k.object_motion, dim=W, inputs=[s0.body_q, self.initial_q, self.com, lay.bodies_per_world,
-                                                  lay.object_body], outputs=[self.displacement, self.rotation],
+        wp.launch(k.object_motion, dim=W, inputs=[self.com, lay.bodies_per_world, lay.object_body, s0.body_q,
+                                                  self.initial_q], outputs=[self.displacement, self.rotation],
                   device=self.device)
         reach = cfg.touch_distance + 0.01  # farther samples need no exact distance
         self.distance.fill_(reach)
         wp.launch(k.hand_object_distance, dim=(W, len(self.s_link)),
-                  inputs=[s0.body_q, lay.bodies_per_world, lay.object_body, self.sample_body, self.sample_point,
-                          self.obj.mesh.id, reach, self.obj.winding], outputs=[self.distance], device=self.device)
+                  inputs=[lay.bodies_per_world, lay.object_body, self.sample_body, self.sample_point,
+                          self.obj.mesh.id, reach, self.obj.winding, s0.body_q], outputs=[self.distance],
+                  device=self.device)
         return self.displacement.numpy(), self.rotation.numpy(), self.distance.numpy()
 
     def _simulation_loop(self):
@@ -245,7 +246,7 @@ class WorldRunner:
                           outputs=[self.control.joint_target_q], device=self.device)
             if step == settle:  # then gravity: the object's weight as an external force
                 for st in (s0, s1):
-                    wp.launch(k.set_object_force, dim=W, inputs=[self.force, lay.bodies_per_world, lay.object_body],
+                    wp.launch(k.set_object_force, dim=W, inputs=[lay.bodies_per_world, lay.object_body, self.force],
                               outputs=[st.body_f], device=self.device)
             for _ in range(cfg.substeps):
                 if self.pipeline is not None:

@@ -2,7 +2,8 @@
 
 Per-grasp sums are accumulated with ``wp.atomic_add`` from one thread per (grasp, item), so no thread carries a
 running sum through a dynamic loop (which Warp's adjoint would not replay correctly). Every output array must be
-zeroed before a forward pass.
+zeroed before a forward pass. Parameters are grouped model (the hand's and the object's constant arrays and
+settings), inputs (``_in``) and outputs (``_out``; an accumulated array is an output).
 
 Terms (one value per grasp, shape (n_grasp,)):
     E_fc      ||sum_i n_i||^2 + ||sum_i x_i x n_i||^2 over the n sampled contacts (unit normal forces) [1]
@@ -24,141 +25,166 @@ from .object_sdf import object_penetration, object_penetration_grad, object_sdf
 
 @wp.kernel
 def contact_points(
+    # Model:
     mesh: wp.uint64,
-    link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
-    link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
-    contact_idx: wp.array2d[int],  # (n_grasp, n_contact) indices into the candidates
     cand_link: wp.array[int],  # (K,)
     cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
     max_dist: float,  # [m] query radius for the object's closest point
     winding: bool,  # winding-number sign (open meshes), else face-normal sign
-    contact_pos: wp.array2d[wp.vec3],  # out (n_grasp, n_contact) [m]
-    contact_dist: wp.array2d[float],  # out (n_grasp, n_contact) [m] signed
-    force_sum: wp.array[wp.vec3],  # out (n_grasp,) sum of unit normals
-    torque_sum: wp.array[wp.vec3],  # out (n_grasp,) [m] sum of x_i x n_i
+    # Inputs:
+    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    contact_idx_in: wp.array2d[int],  # (n_grasp, n_contact) indices into the candidates
+    # Outputs:
+    contact_pos_out: wp.array2d[wp.vec3],  # (n_grasp, n_contact) [m]
+    contact_dist_out: wp.array2d[float],  # (n_grasp, n_contact) [m] signed
+    force_sum_out: wp.array[wp.vec3],  # (n_grasp,) sum of unit normals, accumulated
+    torque_sum_out: wp.array[wp.vec3],  # (n_grasp,) [m] sum of x_i x n_i, accumulated
 ):
     """The sampled contacts of every grasp: positions, signed distances and the sums of their unit normals and
     torques, which the contact-distance and force-closure terms read."""
     g, i = wp.tid()
-    k = contact_idx[g, i]
+    k = contact_idx_in[g, i]
     li = cand_link[k]
-    x = link_rot[g, li] @ cand_point[k] + link_pos[g, li]
+    x = link_rot_in[g, li] @ cand_point[k] + link_pos_in[g, li]
     d, n = object_sdf(mesh, x, max_dist, winding)
-    contact_pos[g, i] = x
-    contact_dist[g, i] = d
-    wp.atomic_add(force_sum, g, n)
-    wp.atomic_add(torque_sum, g, wp.cross(x, n))
+    contact_pos_out[g, i] = x
+    contact_dist_out[g, i] = d
+    wp.atomic_add(force_sum_out, g, n)
+    wp.atomic_add(torque_sum_out, g, wp.cross(x, n))
 
 
 @wp.kernel
 def contact_distance(
-    contact_dist: wp.array2d[float],  # (n_grasp, n_contact) [m] signed
-    e_dis: wp.array[float],  # out (n_grasp,), accumulated
+    # Inputs:
+    contact_dist_in: wp.array2d[float],  # (n_grasp, n_contact) [m] signed
+    # Outputs:
+    e_dis_out: wp.array[float],  # (n_grasp,) [m], accumulated
 ):
     g, i = wp.tid()
-    wp.atomic_add(e_dis, g, wp.abs(contact_dist[g, i]))
+    wp.atomic_add(e_dis_out, g, wp.abs(contact_dist_in[g, i]))
 
 
 @wp.kernel
 def force_closure(
-    force_sum: wp.array[wp.vec3],  # (n_grasp,)
-    torque_sum: wp.array[wp.vec3],  # (n_grasp,) [m]
-    e_fc: wp.array[float],  # out (n_grasp,)
+    # Inputs:
+    force_sum_in: wp.array[wp.vec3],  # (n_grasp,)
+    torque_sum_in: wp.array[wp.vec3],  # (n_grasp,) [m]
+    # Outputs:
+    e_fc_out: wp.array[float],  # (n_grasp,)
 ):
     g = wp.tid()
-    e_fc[g] = wp.length_sq(force_sum[g]) + wp.length_sq(torque_sum[g])
+    e_fc_out[g] = wp.length_sq(force_sum_in[g]) + wp.length_sq(torque_sum_in[g])
 
 
 @wp.kernel
 def reverse_penetration(
-    geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
-    geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    # Model:
     geom_type: wp.array[int],  # (G,)
     geom_size: wp.array[wp.vec3],  # (G,) [m]
     geom_bound: wp.array[float],  # (G,) [m] bounding-sphere radius, for an early out
     object_points: wp.array[wp.vec3],  # (P,) [m] object surface samples
-    e_pen: wp.array[float],  # out (n_grasp,), accumulated
+    # Inputs:
+    geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
+    geom_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    # Outputs:
+    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
 ):
     g, p = wp.tid()
     x = object_points[p]
     for i in range(geom_type.shape[0]):
-        c = geom_pos[g, i]
+        c = geom_pos_in[g, i]
         if wp.length_sq(x - c) < geom_bound[i] * geom_bound[i]:
-            local = wp.transpose(geom_rot[g, i]) @ (x - c)
+            local = wp.transpose(geom_rot_in[g, i]) @ (x - c)
             d = sd_geom(geom_type[i], local, geom_size[i])
             if d < 0.0:
-                wp.atomic_add(e_pen, g, -d)
+                wp.atomic_add(e_pen_out, g, -d)
 
 
 @wp.kernel
 def sphere_penetration(
+    # Model:
     mesh: wp.uint64,
-    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m] world sphere centres
     sphere_radius: wp.array[float],  # (S,) [m]
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,  # [m] query radius for buried spheres
     winding: bool,
-    e_pen: wp.array[float],  # out (n_grasp,), accumulated
+    # Inputs:
+    sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m] world sphere centres
+    # Outputs:
+    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
 ):
     g, s = wp.tid()
-    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist, winding)
+    pen = object_penetration(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist, winding)
     if pen > 0.0:
-        wp.atomic_add(e_pen, g, pen)
+        wp.atomic_add(e_pen_out, g, pen)
 
 
 @wp.kernel
 def self_penetration(
-    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    # Model:
     sphere_radius: wp.array[float],  # (S,) [m]
     pairs: wp.array2d[int],  # (n_pair, 2)
-    e_spen: wp.array[float],  # out (n_grasp,), accumulated
+    # Inputs:
+    sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    # Outputs:
+    e_spen_out: wp.array[float],  # (n_grasp,) [m], accumulated
 ):
     g, k = wp.tid()
     a = pairs[k, 0]
     b = pairs[k, 1]
-    overlap = sphere_radius[a] + sphere_radius[b] - wp.length(sphere_pos[g, a] - sphere_pos[g, b])
+    overlap = sphere_radius[a] + sphere_radius[b] - wp.length(sphere_pos_in[g, a] - sphere_pos_in[g, b])
     if overlap > 0.0:
-        wp.atomic_add(e_spen, g, overlap)
+        wp.atomic_add(e_spen_out, g, overlap)
 
 
 @wp.kernel
 def joint_limits(
-    pose: wp.array2d[float],  # (n_grasp, 9 + J)
-    lower: wp.array[float],  # (J,) [rad]
-    upper: wp.array[float],  # (J,) [rad]
-    e_joints: wp.array[float],  # out (n_grasp,), accumulated
+    # Model:
+    joint_lower: wp.array[float],  # (J,) [rad]
+    joint_upper: wp.array[float],  # (J,) [rad]
+    # Inputs:
+    pose_in: wp.array2d[float],  # (n_grasp, 9 + J)
+    # Outputs:
+    e_joints_out: wp.array[float],  # (n_grasp,) [rad], accumulated
 ):
     g, j = wp.tid()
-    q = pose[g, POSE_JOINTS + j]
-    v = wp.max(q - upper[j], 0.0) + wp.max(lower[j] - q, 0.0)
+    q = pose_in[g, POSE_JOINTS + j]
+    v = wp.max(q - joint_upper[j], 0.0) + wp.max(joint_lower[j] - q, 0.0)
     if v > 0.0:
-        wp.atomic_add(e_joints, g, v)
+        wp.atomic_add(e_joints_out, g, v)
 
 
 @wp.kernel
 def joint_couplings(
-    pose: wp.array2d[float],  # (n_grasp, 9 + J)
+    # Model:
     follower: wp.array[int],  # (C,)
     leader: wp.array[int],  # (C,)
     ratio: wp.array[float],  # (C,) q_follower ~ ratio * q_leader
     tolerance: wp.array[float],  # (C,) [rad] allowed |q_f - ratio q_l|
-    e_joints: wp.array[float],  # out (n_grasp,), accumulated
+    # Inputs:
+    pose_in: wp.array2d[float],  # (n_grasp, 9 + J)
+    # Outputs:
+    e_joints_out: wp.array[float],  # (n_grasp,) [rad], accumulated
 ):
     g, c = wp.tid()
-    err = wp.abs(pose[g, POSE_JOINTS + follower[c]] - ratio[c] * pose[g, POSE_JOINTS + leader[c]]) - tolerance[c]
+    err = wp.abs(pose_in[g, POSE_JOINTS + follower[c]] - ratio[c] * pose_in[g, POSE_JOINTS + leader[c]]) - tolerance[c]
     if err > 0.0:
-        wp.atomic_add(e_joints, g, err)
+        wp.atomic_add(e_joints_out, g, err)
 
 
 @wp.kernel
 def add_weighted(
-    term: wp.array[float],  # (n_grasp,) one term's values
+    # Model:
     weight: float,
-    energy: wp.array[float],  # out (n_grasp,), accumulated: E = sum over terms of weight * term
+    # Inputs:
+    term_in: wp.array[float],  # (n_grasp,) one term's values
+    # Outputs:
+    energy_out: wp.array[float],  # (n_grasp,), accumulated: E = sum over terms of weight * term
 ):
     g = wp.tid()
-    wp.atomic_add(energy, g, weight * term[g])
+    wp.atomic_add(energy_out, g, weight * term_in[g])
 
 
 @wp.func
@@ -187,22 +213,25 @@ def sd_geom_grad(kind: int, p: wp.vec3, size: wp.vec3) -> wp.vec3:
 
 @wp.kernel(enable_backward=False)
 def reverse_penetration_fused(
-    geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
-    geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    # Model:
     geom_type: wp.array[int],  # (G,)
     geom_size: wp.array[wp.vec3],  # (G,) [m]
     geom_bound: wp.array[float],  # (G,) [m]
     object_points: wp.array[wp.vec3],  # (P,) [m]
-    e_pen: wp.array[float],  # out (n_grasp,), accumulated
-    d_rot: wp.array2d[wp.mat33],  # out (n_grasp, G) dE_pen/d geom_rot
-    d_pos: wp.array2d[wp.vec3],  # out (n_grasp, G) [1] dE_pen/d geom_pos
+    # Inputs:
+    geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
+    geom_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    # Outputs:
+    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
+    d_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G) dE_pen/d geom_rot
+    d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) [1] dE_pen/d geom_pos
 ):
     """``reverse_penetration`` and its gradient in one pass: one thread per (grasp, primitive) loops over the
     object points with the primitive's frame in registers, so the backward pass needs no replay and the energy
     needs one atomic per primitive instead of one per penetrating point."""
     g, i = wp.tid()
-    R = geom_rot[g, i]
-    c = geom_pos[g, i]
+    R = geom_rot_in[g, i]
+    c = geom_pos_in[g, i]
     kind = geom_type[i]
     size = geom_size[i]
     bound_sq = geom_bound[i] * geom_bound[i]
@@ -221,50 +250,58 @@ def reverse_penetration_fused(
                 dc = dc + R @ grad
                 dR = dR - wp.outer(rel, grad)
     if e > 0.0:
-        wp.atomic_add(e_pen, g, e)
-    d_rot[g, i] = dR
-    d_pos[g, i] = dc
+        wp.atomic_add(e_pen_out, g, e)
+    d_rot_out[g, i] = dR
+    d_pos_out[g, i] = dc
 
 
 @wp.kernel(enable_backward=False)
 def reverse_penetration_adjoint(
-    adj_e_pen: wp.array[float],  # (n_grasp,) incoming gradient
-    d_rot: wp.array2d[wp.mat33],  # (n_grasp, G)
-    d_pos: wp.array2d[wp.vec3],  # (n_grasp, G)
-    adj_geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) accumulated
-    adj_geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) accumulated
+    # Inputs:
+    adj_e_pen_in: wp.array[float],  # (n_grasp,) incoming gradient
+    d_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G)
+    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G)
+    # Outputs:
+    adj_geom_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G) accumulated
+    adj_geom_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) accumulated
 ):
     g, i = wp.tid()
-    a = adj_e_pen[g]
-    adj_geom_rot[g, i] = adj_geom_rot[g, i] + a * d_rot[g, i]
-    adj_geom_pos[g, i] = adj_geom_pos[g, i] + a * d_pos[g, i]
+    a = adj_e_pen_in[g]
+    adj_geom_rot_out[g, i] = adj_geom_rot_out[g, i] + a * d_rot_in[g, i]
+    adj_geom_pos_out[g, i] = adj_geom_pos_out[g, i] + a * d_pos_in[g, i]
 
 
 @wp.kernel(enable_backward=False)
 def sphere_penetration_fused(
+    # Model:
     mesh: wp.uint64,
-    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
     sphere_radius: wp.array[float],  # (S,) [m]
     lower: wp.vec3,
     upper: wp.vec3,
     max_dist: float,
     winding: bool,
-    e_pen: wp.array[float],  # out (n_grasp,), accumulated
-    d_pos: wp.array2d[wp.vec3],  # out (n_grasp, S) dE/d sphere_pos
+    # Inputs:
+    sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    # Outputs:
+    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
+    d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) dE/d sphere_pos
 ):
     """``sphere_penetration`` and its gradient in one pass, so the backward pass repeats no mesh query."""
     g, s = wp.tid()
-    pen, grad = object_penetration_grad(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist, winding)
+    pen, grad = object_penetration_grad(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist,
+                                        winding)
     if pen > 0.0:
-        wp.atomic_add(e_pen, g, pen)
-    d_pos[g, s] = grad
+        wp.atomic_add(e_pen_out, g, pen)
+    d_pos_out[g, s] = grad
 
 
 @wp.kernel(enable_backward=False)
 def sphere_penetration_adjoint(
-    adj_e_pen: wp.array[float],  # (n_grasp,)
-    d_pos: wp.array2d[wp.vec3],  # (n_grasp, S)
-    adj_sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) accumulated
+    # Inputs:
+    adj_e_pen_in: wp.array[float],  # (n_grasp,)
+    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S)
+    # Outputs:
+    adj_sphere_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) accumulated
 ):
     g, s = wp.tid()
-    adj_sphere_pos[g, s] = adj_sphere_pos[g, s] + adj_e_pen[g] * d_pos[g, s]
+    adj_sphere_pos_out[g, s] = adj_sphere_pos_out[g, s] + adj_e_pen_in[g] * d_pos_in[g, s]

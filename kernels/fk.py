@@ -33,18 +33,21 @@ def root_frame(pose: wp.array2d[float], g: int):
 
 @wp.kernel
 def forward_kinematics(
-    pose: wp.array2d[float],  # (n_grasp, 9 + J): translation [m], 6D rotation, joints [rad]
+    # Model:
     link_chain: wp.array2d[int],  # (L, MAX_CHAIN) link indices from the root's first child to the link, -1 padded
     offset_rot: wp.array[wp.mat33],  # (L,) link frame in the parent frame
     offset_pos: wp.array[wp.vec3],  # (L,) [m]
     link_joint: wp.array[int],  # (L,) joint index or -1
     joint_axis: wp.array[wp.vec3],  # (J,) unit axis in the link frame
     joint_anchor: wp.array[wp.vec3],  # (J,) [m] joint position in the link frame
-    link_rot: wp.array2d[wp.mat33],  # out (n_grasp, L) world rotation
-    link_pos: wp.array2d[wp.vec3],  # out (n_grasp, L) [m] world position
+    # Inputs:
+    pose_in: wp.array2d[float],  # (n_grasp, 9 + J): translation [m], 6D rotation, joints [rad]
+    # Outputs:
+    link_rot_out: wp.array2d[wp.mat33],  # (n_grasp, L) world rotation
+    link_pos_out: wp.array2d[wp.vec3],  # (n_grasp, L) [m] world position
 ):
     g, l = wp.tid()
-    R, p = root_frame(pose, g)
+    R, p = root_frame(pose_in, g)
     for k in range(MAX_CHAIN):
         li = link_chain[l, k]
         if li >= 0:
@@ -54,41 +57,47 @@ def forward_kinematics(
             pl = p + R @ po
             j = link_joint[li]
             if j >= 0:
-                Rj = axis_angle_matrix(joint_axis[j], pose[g, POSE_JOINTS + j])
+                Rj = axis_angle_matrix(joint_axis[j], pose_in[g, POSE_JOINTS + j])
                 a = joint_anchor[j]
                 pl = pl + Rl @ (a - Rj @ a)
                 Rl = Rl @ Rj
             R = Rl
             p = pl
-    link_rot[g, l] = R
-    link_pos[g, l] = p
+    link_rot_out[g, l] = R
+    link_pos_out[g, l] = p
 
 
 @wp.kernel
 def points_on_links(
-    link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
-    link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Model:
     point_link: wp.array[int],  # (K,)
     point_local: wp.array[wp.vec3],  # (K,) [m] in the link frame
-    points: wp.array2d[wp.vec3],  # out (n_grasp, K) [m] world
+    # Inputs:
+    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Outputs:
+    points_out: wp.array2d[wp.vec3],  # (n_grasp, K) [m] world
 ):
     g, k = wp.tid()
     li = point_link[k]
-    points[g, k] = link_rot[g, li] @ point_local[k] + link_pos[g, li]
+    points_out[g, k] = link_rot_in[g, li] @ point_local[k] + link_pos_in[g, li]
 
 
 @wp.kernel
 def geom_frames(
-    link_rot: wp.array2d[wp.mat33],  # (n_grasp, L)
-    link_pos: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Model:
     geom_link: wp.array[int],  # (G,)
     geom_rot: wp.array[wp.mat33],  # (G,) geom frame in its link frame
     geom_pos: wp.array[wp.vec3],  # (G,) [m]
-    world_rot: wp.array2d[wp.mat33],  # out (n_grasp, G)
-    world_pos: wp.array2d[wp.vec3],  # out (n_grasp, G) [m]
+    # Inputs:
+    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Outputs:
+    world_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G)
+    world_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
 ):
     g, i = wp.tid()
     li = geom_link[i]
-    R = link_rot[g, li]
-    world_rot[g, i] = R @ geom_rot[i]
-    world_pos[g, i] = link_pos[g, li] + R @ geom_pos[i]
+    R = link_rot_in[g, li]
+    world_rot_out[g, i] = R @ geom_rot[i]
+    world_pos_out[g, i] = link_pos_in[g, li] + R @ geom_pos[i]

@@ -4,7 +4,8 @@ Two ways to get the sign, chosen per object by the ``winding`` flag:
 - ``winding`` set: the generalized winding number, robust for open or non-watertight meshes (the mesh must be
   built with ``support_winding_number=True``); about 15x slower per query on CPU.
 - ``winding`` clear: the closest face's normal, exact for closed, consistently oriented meshes.
-:class:`dgn_warp.object_arrays.ObjectArrays` picks the normal test for watertight meshes and the winding number otherwise.
+:class:`dgn_warp.object_arrays.ObjectArrays` picks the normal test for watertight meshes and the winding number
+otherwise.
 
 The distance is differentiable in the query point: the closest point is held fixed, so d(distance)/dx is the unit
 direction away from the surface. The ``wp.func``s are compiled, adjoints included, into the modules of the kernels
@@ -44,17 +45,20 @@ def object_sdf(mesh: wp.uint64, x: wp.vec3, max_dist: float, winding: bool):
 
 @wp.kernel
 def object_sdf_points(
+    # Model:
     mesh: wp.uint64,
-    points: wp.array[wp.vec3],  # (P,) [m] object frame
-    max_dist: float,
+    max_dist: float,  # [m] query radius
     winding: bool,
-    distance: wp.array[float],  # out (P,) [m], negative inside
-    normal: wp.array[wp.vec3],  # out (P,) outward unit normal
+    # Inputs:
+    points_in: wp.array[wp.vec3],  # (P,) [m] object frame
+    # Outputs:
+    distance_out: wp.array[float],  # (P,) [m], negative inside
+    normal_out: wp.array[wp.vec3],  # (P,) outward unit normal
 ):
     i = wp.tid()
-    d, n = object_sdf(mesh, points[i], max_dist, winding)
-    distance[i] = d
-    normal[i] = n
+    d, n = object_sdf(mesh, points_in[i], max_dist, winding)
+    distance_out[i] = d
+    normal_out[i] = n
 
 
 @wp.func

@@ -11,35 +11,41 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def hand_penetration_depth(
-    geom_rot: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the collision primitives
-    geom_pos: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    # Model:
     geom_type: wp.array[int],  # (G,)
     geom_size: wp.array[wp.vec3],  # (G,) [m]
     object_points: wp.array[wp.vec3],  # (P,) [m] object surface samples
-    depth: wp.array[float],  # out (n_grasp,) [m] max depth of any object point inside the hand; init to 0
+    # Inputs:
+    geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the collision primitives
+    geom_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
+    # Outputs:
+    depth_out: wp.array[float],  # (n_grasp,) [m] max depth of any object point inside the hand; init to 0
 ):
     """Depth of the deepest object surface point inside the union of the hand's primitives."""
     g, p = wp.tid()
     x = object_points[p]
     for i in range(geom_type.shape[0]):
-        local = wp.transpose(geom_rot[g, i]) @ (x - geom_pos[g, i])
+        local = wp.transpose(geom_rot_in[g, i]) @ (x - geom_pos_in[g, i])
         d = sd_geom(geom_type[i], local, geom_size[i])
         if d < 0.0:
-            wp.atomic_max(depth, g, -d)
+            wp.atomic_max(depth_out, g, -d)
 
 
 @wp.kernel
 def sphere_depth(
+    # Model:
     mesh: wp.uint64,
-    sphere_pos: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
     sphere_radius: wp.array[float],  # (S,) [m]
     lower: wp.vec3,  # [m] object bounding box
     upper: wp.vec3,
     max_dist: float,
     winding: bool,
-    depth: wp.array[float],  # out (n_grasp,) [m], max over spheres of (radius - object distance); init to 0
+    # Inputs:
+    sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    # Outputs:
+    depth_out: wp.array[float],  # (n_grasp,) [m], max over spheres of (radius - object distance); init to 0
 ):
     g, s = wp.tid()
-    pen = object_penetration(mesh, sphere_pos[g, s], sphere_radius[s], lower, upper, max_dist, winding)
+    pen = object_penetration(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist, winding)
     if pen > 0.0:
-        wp.atomic_max(depth, g, pen)
+        wp.atomic_max(depth_out, g, pen)

@@ -108,8 +108,8 @@ def test_fk_kernel_gradcheck(shadow, device):
     link_rot = wp.zeros((n, L), dtype=wp.mat33, device=device, requires_grad=True)
     link_pos = wp.zeros((n, L), dtype=wp.vec3, device=device, requires_grad=True)
     assert gradcheck(forward_kinematics, dim=(n, L), device=device, eps=1e-3, atol=2e-3, rtol=2e-2,
-                     inputs=[pose_wp, h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis,
-                             h.joint_anchor], outputs=[link_rot, link_pos], show_summary=False, raise_exception=False)
+                     inputs=[h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor,
+                             pose_wp], outputs=[link_rot, link_pos], show_summary=False, raise_exception=False)
 
 
 def test_object_sdf_matches_trimesh(device):
@@ -125,8 +125,8 @@ def test_object_sdf_matches_trimesh(device):
         d = wp.zeros(len(pts), dtype=float, device=device)
         nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
         wp.launch(object_sdf_points, dim=len(pts), device=device,
-                  inputs=[obj.mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3, device=device), 1.0,
-                          obj.winding], outputs=[d, nrm])
+                  inputs=[obj.mesh.id, 1.0, obj.winding,
+                          wp.array(pts.astype(np.float32), dtype=wp.vec3, device=device)], outputs=[d, nrm])
         np.testing.assert_allclose(d.numpy(), ref, atol=1e-5)
         n = nrm.numpy()
         np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-4)
@@ -145,7 +145,7 @@ def test_object_sdf_sign_on_open_mesh(device):
     d = wp.zeros(len(pts), dtype=float, device=device)
     nrm = wp.zeros(len(pts), dtype=wp.vec3, device=device)
     wp.launch(object_sdf_points, dim=len(pts), device=device,
-              inputs=[obj.mesh.id, wp.array(pts, dtype=wp.vec3, device=device), 1.0, obj.winding],
+              inputs=[obj.mesh.id, 1.0, obj.winding, wp.array(pts, dtype=wp.vec3, device=device)],
               outputs=[d, nrm])
     d = d.numpy()
     assert d[0] < 0 and d[1] < 0 and d[2] > 0 and d[3] > 0

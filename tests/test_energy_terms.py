@@ -20,9 +20,14 @@ from dgn_warp.random_streams import GraspKeys
 
 
 @wp.kernel
-def _root_height(pose: wp.array2d[float], value_out: wp.array[float]):
+def _root_height(
+    # Inputs:
+    pose_in: wp.array2d[float],  # (n_grasp, D)
+    # Outputs:
+    value_out: wp.array[float],  # (n_grasp,) [m], accumulated
+):
     g = wp.tid()
-    wp.atomic_add(value_out, g, pose[g, 2])
+    wp.atomic_add(value_out, g, pose_in[g, 2])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

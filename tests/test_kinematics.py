@@ -47,8 +47,8 @@ def test_fk_matches_mujoco(tmp_path, shadow, device):
     link_rot = wp.zeros((n, L), dtype=wp.mat33, device=device)
     link_pos = wp.zeros((n, L), dtype=wp.vec3, device=device)
     wp.launch(forward_kinematics, dim=(n, L), device=device,
-              inputs=[wp.array(pose, dtype=float, device=device), h.link_chain, h.offset_rot,
-                      h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor], outputs=[link_rot, link_pos])
+              inputs=[h.link_chain, h.offset_rot, h.offset_pos, h.link_joint, h.joint_axis, h.joint_anchor,
+                      wp.array(pose, dtype=float, device=device)], outputs=[link_rot, link_pos])
     R = link_rot.numpy()
     p = link_pos.numpy()
 
