@@ -1,0 +1,7 @@
+"""``python -m dgn_warp.cli``."""
+
+import sys
+
+from dgn_warp.cli import main
+
+sys.exit(main())

@@ -1,0 +1,143 @@
+"""What every command shares: the argument parser's error contract and number types, output checks, the
+summary table, messages to stderr, and reading a stage's grasps, hand and object back."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from dgn_warp.errors import InputError
+
+DEFAULT_OBJECT = "mug"
+DEFAULT_NUM = 64
+DEFAULT_STEPS = 6000
+PROTOCOLS = ("dexgraspnet", "strict", "dexgraspbench")  # dgn_warp.validation.ValidationProtocol values
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with the CLI's error contract: one line naming the argument at fault, exit code 2 (argparse itself
+    prints the whole usage block first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be positive")
+    return v
+
+
+def seed_arg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be a non-negative integer")
+    return v
+
+
+def positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"'{text}' must be a positive finite number")
+    return v
+
+
+def default_out(object_arg: str) -> str:
+    base = os.path.splitext(os.path.basename(object_arg))[0] or "object"
+    return f"grasps_{base}.usda"
+
+
+def check_out(path: str) -> str:
+    """Refuse a bad output stage path before any work is done (the writer would refuse it only at the end)."""
+    from dgn_warp.io_utils import check_writable
+    from dgn_warp.stages.schema import stage_format
+
+    stage_format(path)
+    check_writable(path)
+    return path
+
+
+def warn(message: str) -> None:
+    print(f"dgn-warp: warning: {message}", file=sys.stderr)
+
+
+def notice(message: str) -> None:
+    """A line before a long silence (a cold compile); on stderr, so stdout stays the summary."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def seconds_per_grasp(seconds: float, n: int, what: str = "grasp") -> str:
+    return f"{seconds:.1f} s" + (f" ({seconds / n:.2f} s per {what})" if n else "")
+
+
+def fmt_table(rows: list[tuple[str, str]]) -> str:
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def protocol_config(name: str):
+    from dgn_warp.validation import protocol_config
+
+    return protocol_config(name)
+
+
+def protocol_note(name: str | None) -> str:
+    """What eval's "sim %" and "strict %" columns mean for a stage validated under protocol ``name``."""
+    if name is None:
+        return "not recorded (validated before the protocol was stored)"
+    if name not in PROTOCOLS:
+        return f"{name} (unknown to this version)"
+    c = protocol_config(name)
+    field = "sim %" if c.protocol.success_field == "sim_success" else "strict %"
+    return (f"{name}: its success is the {field} column (strict: < {100 * c.max_displacement:g} cm and "
+            f"< {c.max_rotation_deg:g} deg in all 6 directions)")
+
+
+def is_dataset_folder(path: str) -> bool:
+    """A folder written by ``dgn-warp dataset`` (it holds the job records)."""
+    return os.path.isdir(path) and os.path.isdir(os.path.join(path, "jobs"))
+
+
+def check_stage_input(stage: str) -> None:
+    from dgn_warp.stages.schema import stage_format
+
+    if not os.path.exists(stage):
+        raise InputError(stage, "no such file")
+    if os.path.isdir(stage):
+        raise InputError(stage, "is a directory, not a grasp stage")
+    stage_format(stage)
+
+
+def stage_inputs(stage: str, hand_arg: str | None, with_info: bool = False):
+    from dgn_warp.hands import load_hand
+    from dgn_warp.objects import object_from_arrays
+    from dgn_warp.stages import read_grasp_stage
+
+    check_stage_input(stage)
+    grasps, info = read_grasp_stage(stage)
+    hand = load_hand(hand_arg or grasps.hand)
+    if tuple(hand.joint_names) != tuple(grasps.joint_names):
+        raise InputError(stage, f"its joint names do not match hand '{hand.name}' (pass --hand)")
+    obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
+                             source=info["object_source"])
+    return (grasps, hand, obj, info) if with_info else (grasps, hand, obj)
+
+
+def filter_unevaluated(grasps):
+    """(N,) bool: grasps whose energy terms and filter were never computed (NaN), e.g. imported from a .npy."""
+    import numpy as np
+
+    from dgn_warp.energy_terms import ENERGY_TERMS
+
+    return np.isnan(grasps.energy) & np.all([np.isnan(grasps.terms[t]) for t in ENERGY_TERMS], axis=0)

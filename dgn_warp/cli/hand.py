@@ -1,0 +1,69 @@
+"""``dgn-warp hand add``: onboard a hand from its URDF or MJCF (dgn_warp.hands.onboard)."""
+
+from __future__ import annotations
+
+import argparse
+
+from dgn_warp.cli.common import fmt_table, positive_int
+from dgn_warp.errors import InputError
+
+
+def add_hand_parser(sub) -> None:
+    from dgn_warp.hands.onboard import FitShape, OnboardConfig
+
+    d = OnboardConfig()
+    h = sub.add_parser("hand", help="onboard a hand from its URDF or MJCF")
+    hs = h.add_subparsers(dest="hand_command", required=True)
+    a = hs.add_parser("add", help="write a hand spec for a URDF or MJCF hand (use it with --hand SPEC.json)",
+                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    a.add_argument("file", help="the hand's URDF (.urdf) or MJCF (.xml)")
+    a.add_argument("--name", required=True, help="the hand's name (stored in the spec and in grasp stages)")
+    a.add_argument("--out", default=None, help="the spec to write (default: NAME.json)")
+    a.add_argument("--fit-shape", choices=[f.value for f in FitShape], default=d.fit_shape.value,
+                   help="primitive fitted to each collision mesh (and to the visual meshes of a link without "
+                        "collision geometry)")
+    a.add_argument("--open-fraction", type=float, default=d.open_fraction,
+                   help="canonical flexion of the closing joints, as a fraction of their closing range")
+    a.add_argument("--num-contacts", type=positive_int, default=d.num_contacts, help="contact candidates")
+    a.add_argument("--no-palm-contacts", action="store_true", help="no contact candidates on the palm")
+    a.add_argument("--seed", type=int, default=d.seed, help="seed of the candidate sampling")
+    a.add_argument("--pose", action="append", default=[], metavar="JOINT=RAD",
+                   help="set one joint of the canonical pose (repeatable), e.g. to oppose a thumb")
+
+
+def cmd_hand(a) -> int:
+    from dgn_warp.hands.onboard import FitShape, OnboardConfig, onboard, write_spec
+
+    if not 0 <= a.open_fraction <= 1:
+        raise InputError("--open-fraction", f"must lie in [0, 1], got {a.open_fraction}")
+    if not a.name or any(c in a.name for c in "/\\"):
+        raise InputError("--name", f"'{a.name}' is not a usable hand name")
+    out = a.out or f"{a.name}.json"
+    if not out.endswith(".json"):
+        raise InputError(out, "a hand spec must be a .json file")
+    overrides = []
+    for item in a.pose:
+        joint, _, value = item.rpartition("=")
+        try:
+            overrides.append((joint, float(value)))
+        except ValueError:
+            raise InputError(f"--pose {item}", "expected JOINT=RADIANS") from None
+        if not joint:
+            raise InputError(f"--pose {item}", "expected JOINT=RADIANS")
+    config = OnboardConfig(fit_shape=FitShape(a.fit_shape), open_fraction=a.open_fraction,
+                           num_contacts=a.num_contacts, palm_contacts=not a.no_palm_contacts, seed=a.seed,
+                           pose_overrides=tuple(overrides))
+    spec = onboard(a.file, name=a.name, spec_path=out, config=config)
+    write_spec(spec, out)
+    g, d = spec["generated"], spec["onboarding"]["derived"]
+    rows = [
+        ("hand", f"{a.name}: {len(spec['canonical_pose'])} joints ({d['collapse_fixed']})"),
+        ("collision", d["fitted_collision"]),
+        ("palm normal", f"{spec['palm_normal']} ({d['palm_normal']})"),
+        ("couplings", ", ".join(d["couplings"]) or "none"),
+        ("generated", f"{len(g['contact_points'])} contact candidates on {len(set(g['contact_links']))} links, "
+                      f"{len(g['sphere_radii'])} penetration spheres"),
+        ("spec", f"{out} (use: dgn-warp synth --hand {out})"),
+    ]
+    print(fmt_table(rows))
+    return 0

@@ -1,0 +1,110 @@
+"""``dgn-warp synth``: synthesize (and validate) grasps of a hand on an object and write a stage."""
+
+from __future__ import annotations
+
+import time
+
+from dgn_warp.cli.common import (DEFAULT_NUM, DEFAULT_OBJECT, DEFAULT_STEPS, PROTOCOLS, check_out, default_out,
+                                 fmt_table, notice, positive_float, positive_int, protocol_config, seed_arg, warn)
+from dgn_warp.cli.validate import validate_and_score, validation_rows
+from dgn_warp.errors import InputError
+
+
+def add_synth_parser(sub) -> None:
+    """The ``synth`` subcommand's arguments."""
+    s = sub.add_parser("synth", help="synthesize grasps of a hand on an object and write a USD stage")
+    s.add_argument("--object", default=DEFAULT_OBJECT,
+                   help="a built-in object name (see `dgn-warp info`) or a mesh file (OBJ, STL, PLY, OFF, GLB) "
+                        "(default: %(default)s)")
+    s.add_argument("--scale", type=positive_float, default=0.1,
+                   help="object radius [m] after normalizing to the unit sphere (default: %(default)s)")
+    s.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json (default: %(default)s)")
+    s.add_argument("--num", type=positive_int, default=DEFAULT_NUM, help="grasps to synthesize (default: %(default)s)")
+    s.add_argument("--steps", type=positive_int, default=DEFAULT_STEPS,
+                   help="optimizer steps (default: %(default)s, the paper's)")
+    s.add_argument("--batch-size", type=positive_int, default=None,
+                   help="grasps optimized together (default: all of them)")
+    s.add_argument("--seed", type=seed_arg, default=0, help="random seed, a non-negative integer (default: %(default)s)")
+    s.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default: %(default)s)")
+    s.add_argument("--out", default=None,
+                   help="output stage (.usda, .usdc or .usd; missing folders are created) "
+                        "(default: grasps_<object>.usda)")
+    s.add_argument("--keep", choices=("all", "passed"), default="all",
+                   help="write all grasps (flagged) or only those that pass the filter (default: %(default)s)")
+    s.add_argument("--validate", action="store_true",
+                   help="also validate the filter-passing grasps in Newton and store the results in the stage")
+    s.add_argument("--protocol", choices=PROTOCOLS, default=None,
+                   help="with --validate: the validation protocol, as for dgn-warp validate (default: dexgraspnet)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def cmd_synth(a) -> int:
+    import numpy as np
+
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.devices import resolve_device
+    from dgn_warp.hands import load_hand
+    from dgn_warp.objects import load_object
+    from dgn_warp.pipeline.synthesizer import Synthesizer
+    from dgn_warp.stages import write_grasp_stage
+    from dgn_warp.warmup import compile_kernels, kernels_cached
+
+    t_start = time.perf_counter()
+    if a.protocol is not None and not a.validate:
+        raise InputError("--protocol", "chooses the validation protocol, so it needs --validate")
+    out = check_out(a.out or default_out(a.object))
+    device = resolve_device(a.device)
+    hand = load_hand(a.hand)
+    obj = load_object(a.object, scale=a.scale)
+    t_load = time.perf_counter() - t_start
+    cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
+                          annealing=AnnealingConfig(steps=a.steps))
+    t = time.perf_counter()
+    if not kernels_cached(device):
+        notice(f"compiling kernels, first run only ({device})")
+    compile_kernels(device)
+    t_compile = time.perf_counter() - t
+    result = Synthesizer(hand, obj, cfg, device=device).run(progress=not a.quiet)
+    g = result.grasps
+    passed = g.passed_filter
+    n_pass = int(passed.sum())
+    v_rows, vconfig = [], None
+    t_validate = 0.0
+    if a.validate:
+        t = time.perf_counter()
+        vconfig = protocol_config(a.protocol or "dexgraspnet")
+        if n_pass:
+            g = validate_and_score(hand, obj, g, passed, device, progress=not a.quiet, config=vconfig).grasps
+        t_validate = time.perf_counter() - t
+        v_rows = validation_rows(g, passed, "passed the filter", t_validate, vconfig)
+    if a.keep == "passed" and n_pass == 0:
+        warn(f"no grasp passed the filter, so {out} holds no grasps (--keep all writes them all, flagged)")
+    t = time.perf_counter()
+    path = write_grasp_stage(out, g, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
+                             object_scale=obj.scale, object_source=obj.source, keep=a.keep,
+                             validation_protocol=vconfig.protocol.value if a.validate and n_pass else None)
+    t_write = time.perf_counter() - t
+    t_total = time.perf_counter() - t_start
+    sel = passed if n_pass else np.ones(len(g), bool)
+    which = "passed" if n_pass else "all"
+    tm = result.timings  # [s]
+    rows = [
+        ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
+        ("device", str(result.device)),
+        ("grasps synthesized", f"{len(g)} ({a.steps} steps)"),
+        ("passed filter", f"{n_pass} ({100.0 * n_pass / max(len(g), 1):.1f}%)"),
+        (f"mean E_fc ({which})", f"{float(np.mean(g.terms['E_fc'][sel])):.4f}"),
+        (f"mean contact distance ({which})", f"{1000 * float(np.mean(g.contact_distance_max[sel])):.2f} mm (max over contacts)"),
+        (f"max penetration ({which})", f"{1000 * float(np.max(g.max_penetration[sel])):.2f} mm"),
+        *v_rows,
+        ("time: load / compile / set-up / init",
+         f"{t_load:.1f} s / {t_compile:.1f} s / {tm['setup']:.1f} s / {tm['init']:.1f} s"),
+        ("time: optimize / evaluate" + (" / validate" if a.validate else "") + " / write",
+         f"{tm['optimize']:.1f} s / {tm['evaluate']:.1f} s / " + (f"{t_validate:.1f} s / " if a.validate else "")
+         + f"{t_write:.1f} s"),
+        ("time: total", f"{t_total:.1f} s"),
+        ("stage", f"{path}" + (" (passed grasps only)" if a.keep == "passed" else "")),
+    ]
+    print(fmt_table(rows))
+    return 0
