@@ -111,6 +111,7 @@ class Penetration(EnergyTerm):
         import warp as wp
 
         from dgn_warp.kernels import energy as energy_kernels
+        from dgn_warp.kernels import penetration as penetration_kernels
 
         e, h, obj = energy, energy.hand, energy.obj
         n, G, S, dev = e.n_grasp, e.num_geoms, e.num_spheres, e.device
@@ -123,21 +124,21 @@ class Penetration(EnergyTerm):
                               e.sphere_pos], outputs=[value])
             return
         d_rot, d_pos, sphere_d_pos = buffers["d_rot"], buffers["d_pos"], buffers["sphere_d_pos"]
-        wp.launch(energy_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
+        wp.launch(penetration_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
                   inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, e.geom_rot, e.geom_pos],
                   outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
             def reverse_backward():
-                wp.launch(energy_kernels.reverse_penetration_adjoint, dim=(n, G), device=dev,
+                wp.launch(penetration_kernels.reverse_penetration_adjoint, dim=(n, G), device=dev,
                           inputs=[value.grad, d_rot, d_pos], outputs=[e.geom_rot.grad, e.geom_pos.grad])
 
             tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
-        wp.launch(energy_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
+        wp.launch(penetration_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
                   inputs=[obj.mesh.id, h.sphere_radius, obj.lower, obj.upper, e.bury_reach, obj.winding,
                           e.sphere_pos], outputs=[value, sphere_d_pos], record_tape=False)
         if tape is not None:
             def sphere_backward():
-                wp.launch(energy_kernels.sphere_penetration_adjoint, dim=(n, S), device=dev,
+                wp.launch(penetration_kernels.sphere_penetration_adjoint, dim=(n, S), device=dev,
                           inputs=[value.grad, sphere_d_pos], outputs=[e.sphere_pos.grad])
 
             tape.record_func(sphere_backward, arrays=[value, e.sphere_pos])

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands.kinematics import matrix_to_wxyz, wxyz_to_matrix
 
@@ -53,7 +52,7 @@ def grasps_from_poses(hand, pose: np.ndarray, energy: np.ndarray, terms: dict[st
                       passed: np.ndarray, contact_distance_max: np.ndarray,
                       penetration: np.ndarray | None = None) -> GraspSet:
     """A GraspSet of ``hand`` (a HandModel) from pose vectors (N, 9 + J) and the per-grasp energy (N,), terms
-    (name in ENERGY_TERMS -> (N,)), filter flags (N,), contact distances (N,) [m] and penetration (N,) [m]."""
+    (energy term name -> (N,)), filter flags (N,), contact distances (N,) [m] and penetration (N,) [m]."""
     root, R, joints = split_pose(pose)
     return GraspSet(
         hand=hand.name,
@@ -62,7 +61,7 @@ def grasps_from_poses(hand, pose: np.ndarray, energy: np.ndarray, terms: dict[st
         root_orientation=matrix_to_wxyz(R).astype(np.float32),
         joint_positions=joints.astype(np.float32),
         energy=energy.astype(np.float32),
-        terms={k: terms[k].astype(np.float32) for k in ENERGY_TERMS},
+        terms={k: v.astype(np.float32) for k, v in terms.items()},
         passed_filter=passed.astype(bool),
         contact_distance_max=contact_distance_max.astype(np.float32),
         max_penetration=None if penetration is None else penetration.astype(np.float32),

@@ -11,8 +11,6 @@ asset packages installed, the hands of :mod:`dgn_warp.hands.builtin`.
 from __future__ import annotations
 
 import functools
-import importlib.metadata
-import importlib.util
 import json
 import os
 
@@ -20,9 +18,9 @@ import numpy as np
 
 from dgn_warp.errors import InputError
 
-from .mjcf import read_mjcf
 from .model import GeomType, HandModel, VisualMesh
 from .spec import check_spec
+from .spec_kinematics import read_spec_kinematics, resolve_path
 
 __all__ = ["GeomType", "HandModel", "VisualMesh", "load_hand", "builtin_hands"]
 
@@ -31,79 +29,6 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 
 def builtin_hands() -> list[str]:
     return sorted(d for d in os.listdir(_HERE) if os.path.isfile(os.path.join(_HERE, d, "hand.json")))
-
-
-def missing_extra(spec: dict) -> str | None:
-    """Why a spec's asset package is not usable (a one-line message with the pip command), or None."""
-    dist = spec.get("distribution")
-    if not dist:
-        return None
-    try:
-        importlib.metadata.distribution(dist)
-    except importlib.metadata.PackageNotFoundError:
-        extra = spec.get("extra")
-        how = f"pip install 'dgn-warp[{extra}]'" if extra else f"pip install {dist}"
-        return f"needs the optional package '{dist}', which is not installed: {how}"
-    return None
-
-
-def _resolve(spec: dict, rel: str, spec_path: str) -> str:
-    """A path in the spec: relative to an installed distribution's root (``distribution``, e.g. site-packages for
-    a wheel), a Python package (``package``) or the spec file."""
-    pkg = spec.get("package")
-    if spec.get("distribution"):
-        why = missing_extra(spec)
-        if why:
-            raise InputError(f"hand '{spec.get('name', spec_path)}'", why)
-        base = str(importlib.metadata.distribution(spec["distribution"]).locate_file(""))
-    elif pkg:
-        s = importlib.util.find_spec(pkg)
-        if s is None or not s.submodule_search_locations:
-            raise InputError(spec_path, f"hand assets need the Python package '{pkg}', which is not installed")
-        base = list(s.submodule_search_locations)[0]
-    else:
-        base = os.path.dirname(os.path.abspath(spec_path))
-    return os.path.normpath(os.path.join(base, rel))
-
-
-def read_spec_kinematics(spec: dict, spec_path: str) -> dict:
-    """The spec's kinematics: its URDF or MJCF, with fixed links collapsed (``collapse_fixed``) and the
-    ``fitted_collision`` primitives added (see :mod:`dgn_warp.hands.onboard`)."""
-    kin = _read_file_kinematics(spec, spec_path)
-    if spec.get("collapse_fixed"):
-        from .onboard import collapse_fixed
-
-        kin = collapse_fixed(kin)
-    if spec.get("fitted_collision"):
-        from .onboard import add_fitted_collision
-
-        kin = add_fitted_collision(kin, spec["fitted_collision"], spec_path)
-    return kin
-
-
-def _read_file_kinematics(spec: dict, spec_path: str) -> dict:
-    u = spec.get("urdf")
-    if u is not None:  # {"file": ..., "root_link": ..., "mesh_dir": ..., "mimic_tolerance": ...}; see hands/urdf.py
-        if not isinstance(u, dict) or "file" not in u:
-            raise InputError(spec_path, "hand spec's 'urdf' block needs a 'file'")
-        from .urdf import DEFAULT_MIMIC_TOLERANCE, read_urdf
-
-        return read_urdf(_resolve(spec, u["file"], spec_path), root_link=u.get("root_link"),
-                         mesh_dir=_resolve(spec, u["mesh_dir"], spec_path) if u.get("mesh_dir") else None,
-                         mimic_tolerance=float(u.get("mimic_tolerance", DEFAULT_MIMIC_TOLERANCE)),
-                         fit_mesh_capsules=not u.get("fit_collision_per_link", False))
-    m = spec.get("mjcf")
-    if not isinstance(m, dict) or "file" not in m or "root_body" not in m:
-        raise InputError(spec_path, "hand spec needs an 'mjcf' block with 'file' and 'root_body' (or a 'urdf' block)")
-    return read_mjcf(
-        _resolve(spec, m["file"], spec_path),
-        root_body=m["root_body"],
-        collision_class=m.get("collision_class"),
-        visual_class=m.get("visual_class"),
-        mesh_dir=_resolve(spec, m["mesh_dir"], spec_path) if m.get("mesh_dir") else None,
-        asset_files=tuple(_resolve(spec, a, spec_path) for a in m.get("asset_files", [])),
-        angle_unit=m.get("angle", "radian"),
-    )
 
 
 def _load_visuals(kin: dict, spec_path: str) -> tuple[VisualMesh, ...]:
@@ -192,6 +117,6 @@ def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandMode
         palm_normal=pn / np.linalg.norm(pn),
         palm_center=np.asarray(spec["palm_center"], dtype=np.float64),
         visuals=_load_visuals(kin, path) if visuals else (),
-        source=_resolve(spec, (spec.get("urdf") or spec["mjcf"])["file"], path),
+        source=resolve_path(spec, (spec.get("urdf") or spec["mjcf"])["file"], path),
         couplings=kin["couplings"] if spec.get("use_tendon_couplings", True) else (),
     )

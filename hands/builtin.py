@@ -102,7 +102,7 @@ def extra_status(name: str) -> tuple[str | None, bool]:
     path = os.path.join(_HERE, name, "hand.json")
     with open(path) as f:
         spec = json.load(f)
-    from . import missing_extra
+    from .spec_kinematics import missing_extra
 
     return spec.get("extra"), missing_extra(spec) is None
 

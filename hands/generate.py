@@ -204,7 +204,7 @@ def generate(kin: dict, spec: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    from . import read_spec_kinematics
+    from .spec_kinematics import read_spec_kinematics
 
     ap = argparse.ArgumentParser(prog="python -m dgn_warp.hands.generate", description=__doc__.split("\n")[0])
     ap.add_argument("spec", help="hand spec JSON; its 'generated' block is rewritten in place")

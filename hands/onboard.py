@@ -1,11 +1,16 @@
 """Onboard a hand from its URDF or MJCF in one step (``dgn-warp hand add FILE --name NAME``).
 
+Over 300 lines on purpose: the steps below run in one sequence on one kinematic dict, and each records what it
+derived from for the spec's ``onboarding`` block; the readers (``urdf.py``, ``mjcf.py``) and the generator
+(``generate.py``) are already modules of their own.
+
 :func:`onboard` reads the file and writes a complete hand spec (see ``hands/__init__.py``), deriving what synthesis
 needs from the file alone:
 
 - **Fixed joints collapsed.** Links attached by fixed joints (URDF ``fixed``; MJCF bodies without a hinge) are
   merged into their parent: their collision primitives and visual meshes move into the parent's frame
-  (:func:`collapse_fixed`; the spec's ``collapse_fixed`` flag makes the loader do the same).
+  (:func:`~dgn_warp.hands.spec_kinematics.collapse_fixed`; the spec's ``collapse_fixed`` flag makes the loader do
+  the same).
 - **Collision primitives fitted from meshes**: one box or capsule around each collision mesh of the file, and
   one around all the visual meshes of each link that has no collision geometry at all, in the vertices'
   principal frame; ``fit_shape = "auto"`` takes whichever of the two has the smaller volume. They are stored in
@@ -39,8 +44,8 @@ import numpy as np
 from dgn_warp.errors import InputError
 
 from .kinematics import link_transforms, matrix_to_quat, quat_to_matrix
-from .mjcf import quat_mul_wxyz
 from .model import GeomType
+from .spec_kinematics import add_fitted_collision, read_spec_kinematics
 
 
 class FitShape(str, enum.Enum):
@@ -76,83 +81,7 @@ class OnboardConfig:
     pose_overrides: tuple[tuple[str, float], ...] = ()
 
 
-# --- fixed-joint collapse -------------------------------------------------------------------------------------
-
-
-def _xyzw_to_wxyz(q):
-    return np.array([q[3], q[0], q[1], q[2]])
-
-
-def collapse_fixed(kin: dict) -> dict:
-    """Merge every link attached by a fixed joint into its parent (recursively); joints are unchanged.
-
-    Returns a new kinematics dict with the merged links' collision geoms and visual references expressed in the
-    frame of the link they were merged into, and ``merged_into`` mapping each removed link's name to it.
-    """
-    names = kin["link_names"]
-    L = len(names)
-    target = np.arange(L)
-    T_R = [np.eye(3)] * L  # link frame in its target's frame
-    T_p = [np.zeros(3)] * L
-    for i in range(1, L):
-        par = int(kin["link_parent"][i])
-        Ro = quat_to_matrix(kin["link_offset_quat"][i])
-        if kin["link_joint"][i] < 0 and par >= 0:
-            target[i] = target[par]
-            T_R[i] = T_R[par] @ Ro
-            T_p[i] = T_R[par] @ kin["link_offset_pos"][i] + T_p[par]
-    keep = [i for i in range(L) if target[i] == i]
-    new_index = {old: k for k, old in enumerate(keep)}
-    out = dict(kin)
-    out["link_names"] = tuple(names[i] for i in keep)
-    parent, off_pos, off_quat = [], [], []
-    for i in keep:
-        par = int(kin["link_parent"][i])
-        if par < 0:
-            parent.append(-1)
-            off_pos.append(kin["link_offset_pos"][i])
-            off_quat.append(kin["link_offset_quat"][i])
-            continue
-        Ro = quat_to_matrix(kin["link_offset_quat"][i])
-        parent.append(new_index[int(target[par])])
-        off_pos.append(T_R[par] @ kin["link_offset_pos"][i] + T_p[par])
-        off_quat.append(matrix_to_quat(T_R[par] @ Ro))
-    out["link_parent"] = np.array(parent, dtype=np.int32)
-    out["link_offset_pos"] = np.array(off_pos, dtype=np.float64).reshape(-1, 3)
-    out["link_offset_quat"] = np.array(off_quat, dtype=np.float64).reshape(-1, 4)
-    out["link_joint"] = np.array([kin["link_joint"][i] for i in keep], dtype=np.int32)
-    g_link = np.asarray(kin["geom_link"], dtype=np.int64)
-    g_pos = np.array(kin["geom_pos"], dtype=np.float64).reshape(-1, 3)
-    g_quat = np.array(kin["geom_quat"], dtype=np.float64).reshape(-1, 4)
-    for g in range(len(g_link)):
-        li = int(g_link[g])
-        R, p = T_R[li], T_p[li]
-        g_pos[g] = R @ g_pos[g] + p
-        g_quat[g] = matrix_to_quat(R @ quat_to_matrix(g_quat[g]))
-        g_link[g] = new_index[int(target[li])]
-    out["geom_link"] = g_link.astype(np.int32)
-    out["geom_pos"], out["geom_quat"] = g_pos, g_quat
-
-    def moved(refs):  # mesh references re-expressed in the frame of the link they merge into
-        out_refs = []
-        for v in refs:
-            li = int(v["link"])
-            R, p = T_R[li], T_p[li]
-            v = dict(v)
-            v["pos"] = R @ np.asarray(v["pos"], dtype=np.float64) + p
-            v["quat"] = quat_mul_wxyz(_xyzw_to_wxyz(matrix_to_quat(R)), np.asarray(v["quat"], dtype=np.float64))
-            v["link"] = new_index[int(target[li])]
-            out_refs.append(v)
-        return out_refs
-
-    out["visual_refs"] = moved(kin["visual_refs"])
-    if "mesh_collision_refs" in kin:
-        out["mesh_collision_refs"] = moved(kin["mesh_collision_refs"])
-    out["merged_into"] = {names[i]: names[int(target[i])] for i in range(L) if target[i] != i}
-    return out
-
-
-# --- primitive fitting ----------------------------------------------------------------------------------------
+# --- fitting primitives to meshes ----------------------------------------------------------------------------
 
 
 def fit_primitive(points: np.ndarray, shape: FitShape = FitShape.AUTO):
@@ -224,38 +153,6 @@ def fit_missing_collision(kin: dict, shape: FitShape) -> list[dict]:
             out.append(dict(link=name, name=gname, type=GeomType(t).name.lower(), pos=_rnd(pos), quat=_rnd(quat),
                             size=_rnd(size), fitted_to=what + ", ".join(sorted(set(files)))))
     return out
-
-
-def add_fitted_collision(kin: dict, entries: list, where: str) -> dict:
-    """The kinematics dict with the spec's ``fitted_collision`` primitives appended."""
-    if not entries:
-        return kin
-    kin = dict(kin)
-    names = list(kin["link_names"])
-    g_names, g_link, g_type = list(kin["geom_names"]), list(kin["geom_link"]), list(kin["geom_type"])
-    g_pos, g_quat, g_size = list(kin["geom_pos"]), list(kin["geom_quat"]), list(kin["geom_size"])
-    for k, e in enumerate(entries):
-        try:
-            li = names.index(e["link"])
-            t = GeomType[str(e["type"]).upper()]
-            pos, quat, size = (np.asarray(e[f], dtype=np.float64) for f in ("pos", "quat", "size"))
-        except (KeyError, ValueError, TypeError) as err:
-            raise InputError(where, f"fitted_collision entry {k} is malformed ({err})") from None
-        if pos.shape != (3,) or quat.shape != (4,) or size.shape != (3,) or not np.all(np.isfinite(size)):
-            raise InputError(where, f"fitted_collision entry {k} needs pos (3), quat (4, xyzw) and size (3)")
-        g_names.append(str(e.get("name", f"{e['link']}_fitted")))
-        g_link.append(li)
-        g_type.append(int(t))
-        g_pos.append(pos)
-        g_quat.append(quat / np.linalg.norm(quat))
-        g_size.append(size)
-    kin["geom_names"] = tuple(g_names)
-    kin["geom_link"] = np.array(g_link, dtype=np.int32)
-    kin["geom_type"] = np.array(g_type, dtype=np.int32)
-    kin["geom_pos"] = np.array(g_pos, dtype=np.float64).reshape(-1, 3)
-    kin["geom_quat"] = np.array(g_quat, dtype=np.float64).reshape(-1, 4)
-    kin["geom_size"] = np.array(g_size, dtype=np.float64).reshape(-1, 3)
-    return kin
 
 
 def _rnd(a):
@@ -387,7 +284,6 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
             hands name their file relative to a package); keys ``urdf`` or ``mjcf``.
         header: fields put first in the spec (name, description, source, distribution, extra ...).
     """
-    from . import read_spec_kinematics
     from .generate import generate
 
     fmt = detect_format(path)

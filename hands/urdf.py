@@ -1,5 +1,8 @@
 """Read a hand's kinematic tree, collision primitives and visual meshes from a URDF file.
 
+Over 300 lines on purpose: it is one format's reader, and the mapping rules below share one parse and one error
+style; split, each piece would need the others' helpers.
+
 :func:`read_urdf` returns the same dict as :func:`dgn_warp.hands.mjcf.read_mjcf`, so a hand spec can name a URDF
 (``"urdf": {"file": ..., "root_link": ..., "mesh_dir": ...}``) instead of an MJCF. The XML is parsed with
 ElementTree (no yourdfpy/lxml round trip), so every malformed input gets a one-line :class:`InputError` that names

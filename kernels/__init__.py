@@ -9,7 +9,7 @@ Modules:
     object_sdf    the object's signed distance and normal on a ``wp.Mesh``
     energy        the contacts and the DexGraspNet energy terms E_fc, E_dis, E_pen, E_spen, E_joints, weighted
     annealing     the optimizer step: RMSProp proposal, contact resampling, Metropolis acceptance
-    penetration   non-differentiable depth queries used by the filter and validation
+    penetration   depth queries (filter, validation) and the fused E_pen kernels with hand-written adjoints
     validation    per-world set-up and end-of-run measurements of the Newton validation
 
 Kernel conventions (MuJoCo Warp's): parameters in three commented groups, ``# Model:`` (the hand's and the object's

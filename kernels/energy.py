@@ -5,6 +5,9 @@ running sum through a dynamic loop (which Warp's adjoint would not replay correc
 zeroed before a forward pass. Parameters are grouped model (the hand's and the object's constant arrays and
 settings), inputs (``_in``) and outputs (``_out``; an accumulated array is an output).
 
+The fused value-and-gradient versions of the penetration kernels, whose adjoints are written by hand, are in
+:mod:`dgn_warp.kernels.penetration`.
+
 Terms (one value per grasp, shape (n_grasp,)):
     E_fc      ||sum_i n_i||^2 + ||sum_i x_i x n_i||^2 over the n sampled contacts (unit normal forces) [1]
     E_dis     sum_i |d(x_i)|, contact distances to the object surface [m]
@@ -16,11 +19,9 @@ Terms (one value per grasp, shape (n_grasp,)):
 
 import warp as wp
 
-from dgn_warp.hands import GeomType
-
 from .fk import POSE_JOINTS
 from .geometry import sd_geom
-from .object_sdf import object_penetration, object_penetration_grad, object_sdf
+from .object_sdf import object_penetration, object_sdf
 
 
 @wp.kernel
@@ -185,123 +186,3 @@ def add_weighted(
 ):
     g = wp.tid()
     wp.atomic_add(energy_out, g, weight * term_in[g])
-
-
-@wp.func
-def sd_geom_grad(kind: int, p: wp.vec3, size: wp.vec3) -> wp.vec3:
-    """Gradient of ``sd_geom`` with respect to the point, in the geom frame (valid where the point is inside)."""
-    if kind == GeomType.CAPSULE:
-        z = wp.clamp(p[2], -size[1], size[1])
-        r = p - wp.vec3(0.0, 0.0, z)
-        length = wp.length(r)
-        if length > 1.0e-9:
-            return r / length
-        return wp.vec3(1.0, 0.0, 0.0)
-    if kind == GeomType.BOX:
-        # inside a box the distance is to the nearest face: the gradient is that face's normal
-        q = wp.vec3(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
-        if q[0] >= q[1] and q[0] >= q[2]:
-            return wp.vec3(wp.sign(p[0]), 0.0, 0.0)
-        if q[1] >= q[2]:
-            return wp.vec3(0.0, wp.sign(p[1]), 0.0)
-        return wp.vec3(0.0, 0.0, wp.sign(p[2]))
-    length = wp.length(p)
-    if length > 1.0e-9:
-        return p / length
-    return wp.vec3(1.0, 0.0, 0.0)
-
-
-@wp.kernel(enable_backward=False)
-def reverse_penetration_fused(
-    # Model:
-    geom_type: wp.array[int],  # (G,)
-    geom_size: wp.array[wp.vec3],  # (G,) [m]
-    geom_bound: wp.array[float],  # (G,) [m]
-    object_points: wp.array[wp.vec3],  # (P,) [m]
-    # Inputs:
-    geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
-    geom_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
-    # Outputs:
-    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
-    d_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G) dE_pen/d geom_rot
-    d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) [1] dE_pen/d geom_pos
-):
-    """``reverse_penetration`` and its gradient in one pass: one thread per (grasp, primitive) loops over the
-    object points with the primitive's frame in registers, so the backward pass needs no replay and the energy
-    needs one atomic per primitive instead of one per penetrating point."""
-    g, i = wp.tid()
-    R = geom_rot_in[g, i]
-    c = geom_pos_in[g, i]
-    kind = geom_type[i]
-    size = geom_size[i]
-    bound_sq = geom_bound[i] * geom_bound[i]
-    e = float(0.0)
-    dc = wp.vec3(0.0)
-    dR = wp.mat33(0.0)
-    for p in range(object_points.shape[0]):
-        rel = object_points[p] - c
-        if wp.length_sq(rel) < bound_sq:
-            local = wp.transpose(R) @ rel
-            d = sd_geom(kind, local, size)
-            if d < 0.0:
-                grad = sd_geom_grad(kind, local, size)
-                e = e - d
-                # E = -sd(R^T (x - c)):  dE/dc = R grad,  dE/dR = -(x - c) grad^T
-                dc = dc + R @ grad
-                dR = dR - wp.outer(rel, grad)
-    if e > 0.0:
-        wp.atomic_add(e_pen_out, g, e)
-    d_rot_out[g, i] = dR
-    d_pos_out[g, i] = dc
-
-
-@wp.kernel(enable_backward=False)
-def reverse_penetration_adjoint(
-    # Inputs:
-    adj_e_pen_in: wp.array[float],  # (n_grasp,) incoming gradient
-    d_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G)
-    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G)
-    # Outputs:
-    adj_geom_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G) accumulated
-    adj_geom_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) accumulated
-):
-    g, i = wp.tid()
-    a = adj_e_pen_in[g]
-    adj_geom_rot_out[g, i] = adj_geom_rot_out[g, i] + a * d_rot_in[g, i]
-    adj_geom_pos_out[g, i] = adj_geom_pos_out[g, i] + a * d_pos_in[g, i]
-
-
-@wp.kernel(enable_backward=False)
-def sphere_penetration_fused(
-    # Model:
-    mesh: wp.uint64,
-    sphere_radius: wp.array[float],  # (S,) [m]
-    lower: wp.vec3,
-    upper: wp.vec3,
-    max_dist: float,
-    winding: bool,
-    # Inputs:
-    sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
-    # Outputs:
-    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
-    d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) dE/d sphere_pos
-):
-    """``sphere_penetration`` and its gradient in one pass, so the backward pass repeats no mesh query."""
-    g, s = wp.tid()
-    pen, grad = object_penetration_grad(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist,
-                                        winding)
-    if pen > 0.0:
-        wp.atomic_add(e_pen_out, g, pen)
-    d_pos_out[g, s] = grad
-
-
-@wp.kernel(enable_backward=False)
-def sphere_penetration_adjoint(
-    # Inputs:
-    adj_e_pen_in: wp.array[float],  # (n_grasp,)
-    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S)
-    # Outputs:
-    adj_sphere_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) accumulated
-):
-    g, s = wp.tid()
-    adj_sphere_pos_out[g, s] = adj_sphere_pos_out[g, s] + adj_e_pen_in[g] * d_pos_in[g, s]

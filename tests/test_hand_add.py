@@ -13,7 +13,8 @@ from dgn_warp.cli import main
 from dgn_warp.errors import InputError
 from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.hands.onboard import FitShape, closing_sides, collapse_fixed, fit_primitive, onboard
+from dgn_warp.hands.onboard import FitShape, closing_sides, fit_primitive, onboard
+from dgn_warp.hands.spec_kinematics import collapse_fixed
 from dgn_warp.hands.urdf import read_urdf
 
 # Palm: a box whose front faces -y. Fingers f1 (with an abduction knuckle) and f2 stand along +z and curl toward -y

@@ -89,7 +89,7 @@ class Synthesizer:
         self.hand, self.obj, self.config = hand, obj, config
         self.device = device = wp.get_device(device)
         surface = sample_surface_points(obj, config.object_points, seed=config.seed)
-        self.object_arrays = ObjectArrays(obj.vertices, obj.faces, surface, device)
+        self.object_arrays = ObjectArrays.upload(obj, surface, device)
         self.hand_arrays = HandArrays.upload(hand, device)
         self.num_grasps = n_total = int(config.num_grasps)
         self.job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
