@@ -42,11 +42,13 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.annealing import Annealer, AnnealingConfig
-    from dgn_warp.energy import GraspEnergy, ObjectArrays
+    from dgn_warp.grasp_energy import GraspEnergy
+    from dgn_warp.object_arrays import ObjectArrays
     from dgn_warp.hand_arrays import HandArrays
     from dgn_warp.hands import load_hand
     from dgn_warp.initialization import PalmAnchors, initial_poses
-    from dgn_warp.objects import load_object, sample_surface_points
+    from dgn_warp.objects import load_object
+    from dgn_warp.sampling import sample_surface_points
     from dgn_warp.random_streams import GraspKeys, Stream
     from dgn_warp.warmup import compile_kernels
 

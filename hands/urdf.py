@@ -1,5 +1,8 @@
 """Read a hand's kinematic tree, collision primitives and visual meshes from a URDF file.
 
+Over 300 lines on purpose: it is one format's reader, and the mapping rules below share one parse and one error
+style; split, each piece would need the others' helpers.
+
 :func:`read_urdf` returns the same dict as :func:`dgn_warp.hands.mjcf.read_mjcf`, so a hand spec can name a URDF
 (``"urdf": {"file": ..., "root_link": ..., "mesh_dir": ...}``) instead of an MJCF. The XML is parsed with
 ElementTree (no yourdfpy/lxml round trip), so every malformed input gets a one-line :class:`InputError` that names
@@ -379,12 +382,12 @@ def read_urdf(path: str, *, root_link: str | None = None, mesh_dir: str | None =
                 why = _readable_mesh(file)
                 pts = None
                 if why is None:
-                    try:
-                        import trimesh
+                    from dgn_warp.mesh_files import load_trimesh
 
-                        pts = np.asarray(trimesh.load(file, force="mesh").vertices, dtype=np.float64)
-                    except Exception as e:  # trimesh raises many types
-                        why = f"cannot read it ({_one_line(e)})"
+                    try:
+                        pts = np.asarray(load_trimesh(file, force="mesh").vertices, dtype=np.float64)
+                    except InputError as e:
+                        why = e.reason
                     else:
                         if len(pts) == 0 or not np.all(np.isfinite(pts)):
                             why = "it has no usable vertices"
