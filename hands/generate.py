@@ -4,7 +4,8 @@ A hand spec (JSON) names its MJCF, root body, canonical pose and palm frame. Thi
 
 - **Contact candidates**: points on the collision capsules of the chosen links, on the side that faces the grasp
   centre (a point in front of the palm) in the canonical pose, spread by farthest-point sampling. Their count is
-  split equally over the links (or by facing area, with ``generator.split = "area"``).
+  split equally over the links (or by facing area, with ``generator.split = "area"``). A point that lies inside
+  another primitive of its link (where a link's primitives overlap) is not on the link's surface and is dropped.
 - **Self-penetration spheres**: spheres along each capsule's axis (radius = capsule radius, spacing ≤ radius) and a
   grid over each box's largest face (radius = half the box's thinnest extent). Sphere pairs on the same link, on a
   link and its geometric parent, or already overlapping in the canonical pose are excluded from E_spen.
@@ -27,6 +28,7 @@ from dgn_warp.sampling import farthest_point_order
 
 from .kinematics import link_transforms, quat_to_matrix
 from .model import GeomType
+from .primitives import link_distance
 
 
 def _capsule_surface(radius, half_len, n_axial, n_around):
@@ -123,7 +125,14 @@ def generate(kin: dict, spec: dict) -> dict:
             pooled[li] = (np.concatenate([p0, pts]), np.concatenate([n0, nrm]), a0 + a)
         else:
             pooled[li] = (pts, nrm, a)
-    per_link = [(li, *pooled[li]) for li in pooled]
+    # a point on one primitive that lies inside another of the same link is not on the link's surface
+    for li, (pts, nrm, a) in pooled.items():
+        on_link = kin["geom_link"] == li
+        d = link_distance(kin["geom_type"][on_link], kin["geom_pos"][on_link], kin["geom_quat"][on_link],
+                          kin["geom_size"][on_link], pts)
+        outside = d >= -1e-6
+        pooled[li] = (pts[outside], nrm[outside], a * outside.mean())
+    per_link = [(li, *pooled[li]) for li in pooled if len(pooled[li][0])]
     # Equal shares per link (the reference puts 10 on each of its 14 finger links); "area" weights by facing area.
     weights = np.array([a for *_, a in per_link]) if gen.get("split", "equal") == "area" else np.ones(len(per_link))
     counts = np.floor(weights / weights.sum() * n_contacts).astype(int)
