@@ -7,6 +7,8 @@
     dgn-warp dataset MESH_OR_DIR... --out DIR [--scales ...] [--grasps N] [--workers N|auto] [--ray ADDRESS]
     dgn-warp info
     dgn-warp hand add URDF|MJCF --name NAME [--out SPEC.json]
+    dgn-warp hand check NAME|SPEC.json
+    dgn-warp hand show NAME|SPEC.json [--out PNG]
 
 User mistakes (missing or broken files, unknown hands or devices, bad numbers, an output that cannot be written)
 print one line naming the thing at fault and exit with code 2, before any compute and leaving no output file
@@ -172,7 +174,7 @@ def _add_hand_parser(sub) -> None:
     from dgn_warp.hands.onboard import FitShape, OnboardConfig
 
     d = OnboardConfig()
-    h = sub.add_parser("hand", help="onboard a hand from its URDF or MJCF")
+    h = sub.add_parser("hand", help="onboard a hand from its URDF or MJCF, check it or show it")
     hs = h.add_subparsers(dest="hand_command", required=True)
     a = hs.add_parser("add", help="write a hand spec for a URDF or MJCF hand (use it with --hand SPEC.json)",
                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -189,11 +191,25 @@ def _add_hand_parser(sub) -> None:
     a.add_argument("--seed", type=int, default=d.seed, help="seed of the candidate sampling")
     a.add_argument("--pose", action="append", default=[], metavar="JOINT=RAD",
                    help="set one joint of the canonical pose (repeatable), e.g. to oppose a thumb")
+    k = hs.add_parser("check", help="check a hand: FK against MuJoCo/yourdfpy, candidates on the surface, canonical "
+                                    "pose free of self-penetration, joint limits and couplings (exit 1 on a failure)")
+    k.add_argument("hand", help="a built-in hand name or a hand spec .json")
+    k.add_argument("--poses", type=_positive_int, default=16, help="random poses for the FK check (default: 16)")
+    k.add_argument("--seed", type=_seed, default=0, help="seed of the random poses (default: 0)")
+    w = hs.add_parser("show", help="write a PNG of a hand in its canonical pose from 3 views, with its contact "
+                                   "candidates, penetration spheres and palm normal")
+    w.add_argument("hand", help="a built-in hand name or a hand spec .json")
+    w.add_argument("--out", default=None, help="the PNG to write; missing folders are created (default: NAME_hand.png)")
+    w.add_argument("--tile", type=_positive_int, default=320, help="size of each view [pixels] (default: 320)")
 
 
 def cmd_hand(a) -> int:
     from dgn_warp.hands.onboard import FitShape, OnboardConfig, onboard, write_spec
 
+    if a.hand_command != "add":
+        from dgn_warp.hand_commands import run
+
+        return run(a)
     if not 0 <= a.open_fraction <= 1:
         raise InputError("--open-fraction", f"must lie in [0, 1], got {a.open_fraction}")
     if not a.name or any(c in a.name for c in "/\\"):

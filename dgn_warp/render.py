@@ -19,8 +19,8 @@ from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 
-__all__ = ["Camera", "OBJECT_RGB", "HAND_RGB", "BACKGROUND_RGB", "render_meshes", "posed_hand_mesh",
-           "render_grasp", "render_contact_sheet"]
+__all__ = ["Camera", "OBJECT_RGB", "HAND_RGB", "BACKGROUND_RGB", "project_points", "render_meshes", "hand_mesh_local",
+           "posed_hand_mesh", "render_grasp", "render_contact_sheet"]
 
 OBJECT_RGB = (90, 140, 220)  # blue: hue far from the hand's, so tiles can be told apart by colour alone
 HAND_RGB = (235, 160, 90)  # orange
@@ -119,10 +119,29 @@ def _rasterize(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int,
     return out.reshape(height, width)
 
 
+def project_points(points: np.ndarray, frame: np.ndarray, *, camera: Camera = Camera(), width: int = 256,
+                   height: int = 256) -> tuple[np.ndarray, np.ndarray, float]:
+    """Pixel coordinates (N, 2) (x right, y down), view depth (N,) [m] (smaller = nearer) and the scale [pixels per
+    metre] of world ``points`` (N, 3) in a ``width`` x ``height`` image framed on the bounds of ``frame`` (M, 3)."""
+    right, up, back = _camera_basis(camera)
+    frame = np.asarray(frame, dtype=np.float64).reshape(-1, 3)
+    fx, fy = frame @ right, frame @ up
+    lo = np.array([fx.min(), fy.min()])
+    hi = np.array([fx.max(), fy.max()])
+    extent = max(hi[0] - lo[0], hi[1] - lo[1], 1e-9)
+    scale = min(width, height) * (1 - 2 * camera.margin) / extent  # pixels per metre
+    centre = (lo + hi) / 2
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    sx, sy = points @ right, points @ up
+    xy = np.stack([(sx - centre[0]) * scale + width / 2, height / 2 - (sy - centre[1]) * scale], axis=1)
+    return xy, -(points @ back), scale
+
+
 def render_meshes(meshes: Sequence[tuple[np.ndarray, np.ndarray, Sequence[int]]], *, width: int = 256,
-                  height: int = 256, camera: Camera = Camera(), background: Sequence[int] = BACKGROUND_RGB
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Render ``meshes`` — (vertices (V, 3) [m], faces (F, 3) int, rgb 0..255) each — framed to fit the image.
+                  height: int = 256, camera: Camera = Camera(), background: Sequence[int] = BACKGROUND_RGB,
+                  frame: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Render ``meshes`` — (vertices (V, 3) [m], faces (F, 3) int, rgb 0..255) each — framed to fit the image
+    (framed on the points ``frame`` (M, 3) [m] instead when given, e.g. to leave room for overlays).
 
     Returns the image (height, width, 3) uint8 and a mesh-id image (height, width) int16 (-1 background; computed at
     the supersampled resolution and subsampled, so it is exact only away from silhouettes).
@@ -145,14 +164,7 @@ def render_meshes(meshes: Sequence[tuple[np.ndarray, np.ndarray, Sequence[int]]]
     V = np.concatenate(verts)
     F = np.concatenate(faces)
     mesh_of_face = np.concatenate(mesh_of_face)
-    # orthographic projection, framed on the bounds of everything drawn
-    sx, sy, depth = V @ right, V @ up, -(V @ back)
-    lo = np.array([sx.min(), sy.min()])
-    hi = np.array([sx.max(), sy.max()])
-    extent = max(hi[0] - lo[0], hi[1] - lo[1], 1e-9)
-    scale = min(W, H) * (1 - 2 * camera.margin) / extent  # pixels per metre
-    centre = (lo + hi) / 2
-    xy = np.stack([(sx - centre[0]) * scale + W / 2, H / 2 - (sy - centre[1]) * scale], axis=1)
+    xy, depth, _ = project_points(V, V if frame is None else frame, camera=camera, width=W, height=H)
     face_id = _rasterize(xy, depth, F, W, H)
     # flat Lambert shading, two-sided: each face normal is turned toward the camera before lighting
     tri = V[F]
@@ -174,7 +186,7 @@ def render_meshes(meshes: Sequence[tuple[np.ndarray, np.ndarray, Sequence[int]]]
     return np.clip(np.rint(img), 0, 255).astype(np.uint8), ids.astype(np.int16)
 
 
-def _hand_mesh_local(hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def hand_mesh_local(hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The hand's render mesh in link frames: vertices (V, 3) [m], their link ids (V,), faces (F, 3).
 
     The visual meshes when the hand has them, else its collision capsules and boxes (a hand loaded without visuals).
@@ -206,7 +218,7 @@ def _hand_mesh_local(hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def posed_hand_mesh(hand, grasps, i: int, _local=None) -> tuple[np.ndarray, np.ndarray]:
     """World vertices (V, 3) [m] and faces (F, 3) of the hand in grasp i (quaternions in GraspSet are wxyz)."""
-    v_local, v_link, faces = _local if _local is not None else _hand_mesh_local(hand)
+    v_local, v_link, faces = _local if _local is not None else hand_mesh_local(hand)
     R0 = wxyz_to_matrix(grasps.root_orientation[i])
     R, p = link_transforms(hand, np.asarray(grasps.joint_positions[i], dtype=np.float64), R0,
                            np.asarray(grasps.root_position[i], dtype=np.float64))
@@ -240,7 +252,7 @@ def render_contact_sheet(path: str, hand, grasps, object_vertices, object_faces,
     if title:
         draw.rectangle([0, 0, sheet.width, head - 1], fill=BACKGROUND_RGB)
         draw.text((8, 8), str(title), fill=(0, 0, 0))
-    local = _hand_mesh_local(hand)  # shared by all tiles
+    local = hand_mesh_local(hand)  # shared by all tiles
     ov = np.asarray(object_vertices, dtype=np.float64)
     of = np.asarray(object_faces, dtype=np.int64)
     for t, i in enumerate(idx):

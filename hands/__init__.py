@@ -124,9 +124,12 @@ def _load_visuals(kin: dict, spec_path: str) -> tuple[VisualMesh, ...]:
     return tuple(out)
 
 
-@functools.lru_cache(maxsize=8)
-def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandModel:
-    """Load a built-in hand by name (``"shadow"``) or a hand spec JSON by path."""
+def read_spec(name_or_path: str) -> tuple[dict, str]:
+    """The parsed JSON of a built-in hand (by name) or of a hand spec file (by path), and the file's path.
+
+    Raises InputError for an unknown name, a missing file or malformed JSON; the fields are not checked here
+    (:func:`~dgn_warp.hands.spec.check_spec` does that).
+    """
     if os.path.isfile(os.path.join(_HERE, str(name_or_path), "hand.json")):
         path = os.path.join(_HERE, name_or_path, "hand.json")
     elif str(name_or_path).endswith(".json"):
@@ -145,6 +148,13 @@ def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandMode
         raise InputError(path, "malformed hand spec JSON (not UTF-8 text)") from None
     except OSError as e:
         raise InputError(path, f"cannot read hand spec ({e.strerror or e})") from None
+    return spec, path
+
+
+@functools.lru_cache(maxsize=8)
+def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandModel:
+    """Load a built-in hand by name (``"shadow"``) or a hand spec JSON by path."""
+    spec, path = read_spec(name_or_path)
     check_spec(spec, path)
     kin = read_spec_kinematics(spec, path)
     gen = spec.get("generated")
