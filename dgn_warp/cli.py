@@ -136,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--scale", type=_positive_float, default=None,
                    help="for .npy -> stage: object scale [m] (default: the file's own, if all grasps share it)")
     c.add_argument("--hand", default="shadow", help="the hand the grasps are for (default: %(default)s)")
+    c.add_argument("--layout", choices=["dexgraspnet", "config-dict"], default="dexgraspnet",
+                   help="for stage -> .npy: DexGraspNet's list of qpos dicts, or Get a Grip's config dict of arrays "
+                        "(read either way) (default: %(default)s)")
 
     d = sub.add_parser("dataset", help="synthesize (and validate) grasps for many objects x scales into a folder; "
                                        "resumable", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -585,7 +588,7 @@ def cmd_convert(a) -> int:
     if src.endswith(stage_ext) and dst.endswith(".npy"):
         check_writable(a.output)
         grasps, hand, obj = _stage_inputs(a.input, None if a.hand == "shadow" else a.hand)
-        save_reference(a.output, grasps, obj.scale)
+        save_reference(a.output, grasps, obj.scale, layout=a.layout)
         print(f"{len(grasps)} grasps -> {a.output} (poses, energies, filter flags and validation results; "
               f"the object mesh is not stored: converting back needs --object {obj.source})")
         return 0
@@ -596,7 +599,7 @@ def cmd_convert(a) -> int:
         if a.object is None:
             raise InputError("--object", "converting a .npy to a stage needs the object (a built-in name or a mesh)")
         hand = load_hand(a.hand)
-        entries = read_reference_entries(a.input)
+        entries = read_reference_entries(a.input, hand.joint_names)
         grasps, scales = from_reference(entries, hand, what=a.input)
         scale = a.scale
         if scale is None:

@@ -12,9 +12,21 @@ field of a :class:`~dgn_warp.grasps.GraspSet` under its field name (``passed_fil
 stage -> ``.npy`` -> stage round trip keeps every number. Readers of the reference ignore keys they do not know.
 What the file cannot hold is the object mesh (only its scale): converting back needs ``--object``. A file without
 the extra keys (the reference's own) reads back with those fields NaN / False, i.e. "not computed".
+
+Other hands use the same layout with their own joint names. For ``allegro`` this is the layout of the reference's
+allegro branch (its ``grasp_generation/main.py`` saves ``qpos`` with ``WRJT*``, ``WRJR*`` and ``joint_0.0`` ...
+``joint_15.0``, next to ``qpos_st``, the initial pose, which dgn-warp does not keep and so does not write): the
+branch's ``allegro_hand_description_right.urdf`` has the same joints, origins, axes and limits as
+example-robot-data's ``allegro_right_hand.urdf``, and its root ``base_link`` is our ``palm_link``, so the
+branch's tools read the poses as they are. ``leap`` is not the LEAP hand of those tools: ghand's KAIZEN hand names
+its joints ``id0`` ... ``id15``, with other limits and zero angles than the LEAP URDF's ``0`` ... ``15``, and no
+mapping between them is known, so its files carry its own names. Get a Grip's own layout, one dict of batched
+arrays, is :class:`ReferenceLayout` ``CONFIG_DICT`` (:mod:`dgn_warp.config_dict_format`).
 """
 
 from __future__ import annotations
+
+import enum
 
 import numpy as np
 
@@ -23,8 +35,15 @@ from dgn_warp.grasps import DIRECTION_NOT_RUN, ENERGY_TERMS, GraspSet
 from dgn_warp.hands.kinematics import matrix_to_wxyz, wxyz_to_matrix
 from dgn_warp.io_utils import atomic_path
 
-_T = ("WRJTx", "WRJTy", "WRJTz")
-_R = ("WRJRx", "WRJRy", "WRJRz")
+TRANSLATION_KEYS = ("WRJTx", "WRJTy", "WRJTz")  # palm translation [m]
+ROTATION_KEYS = ("WRJRx", "WRJRy", "WRJRz")  # palm rotation, static-axis x-y-z Euler angles [rad]
+
+
+class ReferenceLayout(str, enum.Enum):
+    """The layouts of a grasp ``.npy`` that dgn-warp reads and writes."""
+
+    DEXGRASPNET = "dexgraspnet"  # a list of {"scale", "qpos", ...} dicts (DexGraspNet, its allegro branch)
+    CONFIG_DICT = "config-dict"  # one dict of batched arrays (Get a Grip; dgn_warp.config_dict_format)
 
 
 def euler_sxyz_to_matrix(e: np.ndarray) -> np.ndarray:
@@ -66,7 +85,8 @@ EXTRA_FIELDS = (
 )
 
 
-def _field(grasps: GraspSet, field: str) -> np.ndarray:
+def field_values(grasps: GraspSet, field: str) -> np.ndarray:
+    """The (N,) values of an EXTRA_FIELDS field name (a GraspSet attribute or ``terms.<name>``)."""
     return grasps.terms[field[len("terms."):]] if field.startswith("terms.") else getattr(grasps, field)
 
 
@@ -74,11 +94,11 @@ def to_reference(grasps: GraspSet, scale: float) -> list[dict]:
     """The reference's list of ``{"scale", "qpos", "energy", "E_fc", ...}`` dicts for every grasp."""
     R = wxyz_to_matrix(grasps.root_orientation).reshape(-1, 3, 3)
     eul = matrix_to_euler_sxyz(R)
-    columns = [(key, np.asarray(_field(grasps, field)), kind) for key, field, kind in EXTRA_FIELDS]
+    columns = [(key, np.asarray(field_values(grasps, field)), kind) for key, field, kind in EXTRA_FIELDS]
     out = []
     for i in range(len(grasps)):
-        qpos = {k: float(v) for k, v in zip(_T, grasps.root_position[i])}
-        qpos.update({k: float(v) for k, v in zip(_R, eul[i])})
+        qpos = {k: float(v) for k, v in zip(TRANSLATION_KEYS, grasps.root_position[i])}
+        qpos.update({k: float(v) for k, v in zip(ROTATION_KEYS, eul[i])})
         qpos.update({n: float(v) for n, v in zip(grasps.joint_names, grasps.joint_positions[i])})
         entry = {"scale": float(scale), "qpos": qpos}
         entry.update({key: kind(values[i]) for key, values, kind in columns})
@@ -103,8 +123,8 @@ def from_reference(entries, hand, *, what: str = "grasps") -> tuple[GraspSet, np
         try:
             qpos = e["qpos"]
             scales[i] = float(e.get("scale", np.nan))
-            pos[i] = [qpos[k] for k in _T]
-            eul[i] = [qpos[k] for k in _R]
+            pos[i] = [qpos[k] for k in TRANSLATION_KEYS]
+            eul[i] = [qpos[k] for k in ROTATION_KEYS]
             joints[i] = [qpos[k] for k in names]
             for key, _, kind in EXTRA_FIELDS:
                 if key in e:
@@ -132,19 +152,31 @@ def absent_fields(entries) -> list[str]:
     return [key for key, _, _ in EXTRA_FIELDS if not any(isinstance(e, dict) and key in e for e in entries)]
 
 
-def save_reference(path: str, grasps: GraspSet, scale: float) -> str:
-    """Write the reference's ``.npy`` (an object array of dicts), atomically."""
+def save_reference(path: str, grasps: GraspSet, scale: float,
+                   layout: ReferenceLayout = ReferenceLayout.DEXGRASPNET) -> str:
+    """Write the grasps as a ``.npy`` in ``layout``, atomically: the reference's object array of dicts, or Get a
+    Grip's config dict (:mod:`dgn_warp.config_dict_format`)."""
     if not str(path).lower().endswith(".npy"):
         raise InputError(path, "DexGraspNet files end in .npy")
+    if ReferenceLayout(layout) is ReferenceLayout.CONFIG_DICT:
+        from dgn_warp.config_dict_format import to_config_dict
+
+        data = np.array(to_config_dict(grasps, scale), dtype=object)
+    else:
+        data = np.array(to_reference(grasps, scale), dtype=object)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            np.save(f, np.array(to_reference(grasps, scale), dtype=object), allow_pickle=True)
+            np.save(f, data, allow_pickle=True)
     return path
 
 
-def read_reference_entries(path: str) -> list:
-    """The entries of a reference ``.npy`` (a list of dicts), or InputError naming the file."""
+def read_reference_entries(path: str, joint_names=None) -> list:
+    """The entries of a reference ``.npy`` (a list of dicts), or InputError naming the file. A config dict
+    (Get a Grip's layout) is turned into entries; ``joint_names`` (the hand's) name its joint angles when the file
+    does not."""
     import os
+
+    from dgn_warp.config_dict_format import config_dict_entries, is_config_dict
 
     if not os.path.isfile(path):
         raise InputError(path, "file not found" if not os.path.isdir(path) else "is a directory, not a .npy file")
@@ -159,6 +191,10 @@ def read_reference_entries(path: str) -> list:
     entries = data.tolist() if data.ndim else [data.item()]
     if not isinstance(entries, list):
         entries = [entries]
+    if len(entries) == 1 and is_config_dict(entries[0]):
+        if joint_names is None and "joint_names" not in entries[0]:
+            raise InputError(path, "a config dict without joint_names needs the hand to name its joint angles")
+        entries = config_dict_entries(entries[0], joint_names, what=path)
     if len(entries) == 0:
         raise InputError(path, "holds no grasps (an empty array)")
     return entries
@@ -166,4 +202,4 @@ def read_reference_entries(path: str) -> list:
 
 def load_reference(path: str, hand) -> tuple[GraspSet, np.ndarray]:
     """Read a reference ``.npy``; returns the grasps and their scales (N,)."""
-    return from_reference(read_reference_entries(path), hand, what=path)
+    return from_reference(read_reference_entries(path, hand.joint_names), hand, what=path)
