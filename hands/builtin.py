@@ -63,6 +63,14 @@ BUILTIN: dict[str, BuiltinHand] = {
         file="robosuite_models/assets/grippers/ability_right_hand.xml",
         description="PSYONIC Ability Hand, right, as robosuite-models ships it (MJCF): 10 hinge joints; its box and "
                     "sphere collision geoms are kept, and links whose collision is a mesh get a fitted primitive."),
+    "schunk_svh": BuiltinHand(
+        distribution="robosuite-models", extra="schunk_svh", license="MIT",
+        file="robosuite_models/assets/grippers/schunk_svh_right_hand.xml",
+        description="Schunk SVH (5-finger servo hand), right, as robosuite-models ships it (MJCF): 20 hinge joints, "
+                    "each driven on its own there (the real hand couples them to 9 motors; the file has no equality "
+                    "constraints or tendons, so the spec has no couplings); its box and sphere collision geoms are "
+                    "kept, and links whose collision is a mesh get a fitted primitive; the mount bodies are merged "
+                    "into the root."),
 }
 
 

@@ -1,0 +1,87 @@
+"""Every built-in hand on built-in objects: filter pass rate, strict validation, E_fc, penetration and time.
+
+    python benchmarks/hands.py                                   # every built-in hand, mug and bottle, 64 x 6000
+    python benchmarks/hands.py --hands allegro,leap --num 16 --steps 2000
+
+One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
+validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
+penetration <= 1 mm) and the same count over every grasp ("strict % all", the dataset's yield); the mean E_fc and
+the deepest penetration [mm] (Newton validation's measurement) over the kept grasps; synthesis and validation
+wall time [s]. Validation runs on the filter-passing grasps only, as the pipeline does. The kernels are compiled
+and warmed up before the first row, so rows time warm runs. Hands whose optional package is missing are listed
+and skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--hands", default=None, help="comma-separated (default: every built-in hand)")
+    ap.add_argument("--objects", default="mug,bottle")
+    ap.add_argument("--num", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+
+    import numpy as np
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.devices import init_warp
+    from dgn_warp.errors import InputError
+    from dgn_warp.hands import builtin_hands, load_hand
+    from dgn_warp.objects import load_object
+    from dgn_warp.synthesis import synthesize
+    from dgn_warp.validation import validate_grasps
+    from dgn_warp.warmup import compile_kernels
+
+    init_warp()  # holds back Warp's "no CUDA driver" warning on CPU-only machines
+    device = wp.get_device(a.device)
+    compile_kernels(device)
+    names = a.hands.split(",") if a.hands else builtin_hands()
+    machine = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
+    print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
+    print(f"{'hand':>13} {'object':>7} {'filter %':>9} {'strict % kept':>14} {'strict % all':>13} {'E_fc':>7} "
+          f"{'max pen mm':>11} {'synth s':>8} {'valid s':>8}", flush=True)
+    objects = {o: load_object(o) for o in a.objects.split(",")}
+    warmed = False
+    for name in names:
+        try:
+            hand = load_hand(name, visuals=False)
+        except InputError as e:
+            print(f"{name:>13} skipped: {e.reason}", flush=True)
+            continue
+        for oname, obj in objects.items():
+            if not warmed:  # compile the validation path too, outside the timed rows
+                w = synthesize(hand, obj, SynthesisConfig(num_grasps=2, annealing=AnnealingConfig(steps=4)),
+                               device=device, progress=False).grasps
+                validate_grasps(hand, obj, w, device=device, progress=False, mask=np.array([True, False]))
+                warmed = True
+            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps))
+            t = time.perf_counter()
+            g = synthesize(hand, obj, cfg, device=device, progress=False).grasps
+            t_synth = time.perf_counter() - t
+            kept = g.passed_filter
+            t = time.perf_counter()
+            if kept.any():
+                g = validate_grasps(hand, obj, g, device=device, progress=False, mask=kept)
+            t_valid = time.perf_counter() - t
+            strict = g.sim_success_strict & kept
+            n = int(kept.sum())
+            e_fc = f"{float(np.mean(g.terms['E_fc'][kept])):.3f}" if n else "-"
+            pen = f"{1000 * float(np.max(g.max_penetration[kept])):.2f}" if n else "-"
+            kept_pct = f"{100 * strict.sum() / n:.1f}" if n else "-"
+            print(f"{name:>13} {oname:>7} {100 * kept.mean():>9.1f} {kept_pct:>14} {100 * strict.mean():>13.1f} "
+                  f"{e_fc:>7} {pen:>11} {t_synth:>8.1f} {t_valid:>8.1f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
