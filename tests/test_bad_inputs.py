@@ -255,6 +255,16 @@ def _cases(f, ro):
         "convert-missing-stage": (["convert", d / "nope.usda", d / "g2.npy"], "nope.usda", (), [d / "g2.npy"]),
         "convert-bad-scale": (["convert", npy, d / "back.usda", "--object", "box", "--scale", "0"], "--scale",
                               [npy], [d / "back.usda"]),
+        # hand check and hand show
+        "hand-check-unknown-hand": (["hand", "check", "octopus"], "octopus", (), ()),
+        "hand-check-spec-is-a-list": (["hand", "check", d / "list.json"], "must be a JSON object", (), ()),
+        "hand-check-zero-poses": (["hand", "check", "shadow", "--poses", "0"], "--poses", (), ()),
+        "hand-show-not-png": (["hand", "show", "shadow", "--out", d / "hand.jpg"], "hand.jpg", (), [d / "hand.jpg"]),
+        "hand-show-onto-a-directory": (["hand", "show", "shadow", "--out", d / "out_is_dir.png"], "is a directory",
+                                       (), ()),
+        "hand-show-read-only-folder": (["hand", "show", "shadow", "--out", f"{ro}/h.png"], "cannot write into folder",
+                                       (), [f"{ro}/h.png"]),
+        "hand-show-unknown-hand": (["hand", "show", "octopus", "--out", d / "h.png"], "octopus", (), [d / "h.png"]),
         # info and the command itself
         "info-unknown-option": (["info", "--verbose"], "--verbose", (), ()),
         "info-extra-argument": (["info", "hands"], "hands", (), ()),

@@ -14,7 +14,9 @@ def test_every_export_is_its_home_modules_object(name):
     assert getattr(dgn_warp, name) is getattr(home, name)
 
 
-def test_a_cached_hands_arrays_are_read_only(shadow):
+def test_a_cached_hands_arrays_are_read_only():
+    # (not the session's `shadow` fixture: earlier tests load more hands than the cache holds, evicting it)
+    shadow = dgn_warp.load_hand("shadow")
     again = dgn_warp.load_hand("shadow")
     assert again is shadow  # the cache hands every caller the same model ...
     with pytest.raises(ValueError, match="read-only"):
