@@ -7,6 +7,8 @@
     dgn-warp dataset MESH_OR_DIR... --out DIR [--scales ...] [--grasps N] [--workers N|auto] [--ray ADDRESS]
     dgn-warp info
     dgn-warp hand add URDF|MJCF --name NAME [--out SPEC.json]
+    dgn-warp hand check NAME|SPEC.json
+    dgn-warp hand show NAME|SPEC.json [--out PNG]
 
 User mistakes (missing or broken files, unknown hands or devices, bad numbers, an output that cannot be written)
 print one line naming the thing at fault and exit with code 2, before any compute and leaving no output file

@@ -20,6 +20,9 @@ def add_convert_parser(sub) -> None:
     c.add_argument("--scale", type=positive_float, default=None,
                    help="for .npy -> stage: object scale [m] (default: the file's own, if all grasps share it)")
     c.add_argument("--hand", default="shadow", help="the hand the grasps are for (default: %(default)s)")
+    c.add_argument("--layout", choices=["dexgraspnet", "config-dict"], default="dexgraspnet",
+                   help="for stage -> .npy: DexGraspNet's list of qpos dicts, or Get a Grip's config dict of arrays "
+                        "(read either way) (default: %(default)s)")
 
 
 def _convert_dataset(a) -> int:
@@ -52,7 +55,7 @@ def cmd_convert(a) -> int:
     if src.endswith(stage_ext) and dst.endswith(".npy"):
         check_writable(a.output)
         grasps, hand, obj = stage_inputs(a.input, None if a.hand == "shadow" else a.hand)
-        save_reference(a.output, grasps, obj.scale)
+        save_reference(a.output, grasps, obj.scale, layout=a.layout)
         print(f"{len(grasps)} grasps -> {a.output} (poses, energies, filter flags and validation results; "
               f"the object mesh is not stored: converting back needs --object {obj.source})")
         return 0
@@ -63,7 +66,7 @@ def cmd_convert(a) -> int:
         if a.object is None:
             raise InputError("--object", "converting a .npy to a stage needs the object (a built-in name or a mesh)")
         hand = load_hand(a.hand)
-        entries = read_reference_entries(a.input)
+        entries = read_reference_entries(a.input, hand.joint_names)
         grasps, scales = from_reference(entries, hand, what=a.input)
         scale = a.scale
         if scale is None:

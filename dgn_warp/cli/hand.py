@@ -1,10 +1,11 @@
-"""``dgn-warp hand add``: onboard a hand from its URDF or MJCF (dgn_warp.hands.onboard)."""
+"""``dgn-warp hand add|check|show``: onboard a hand from its URDF or MJCF (dgn_warp.hands.onboard), check a hand spec
+(dgn_warp.hands.check) or draw it (dgn_warp.hand_view); check and show run through dgn_warp.cli.hand_inspect."""
 
 from __future__ import annotations
 
 import argparse
 
-from dgn_warp.cli.common import fmt_table, positive_int
+from dgn_warp.cli.common import fmt_table, positive_int, seed_arg
 from dgn_warp.errors import InputError
 
 
@@ -12,7 +13,7 @@ def add_hand_parser(sub) -> None:
     from dgn_warp.hands.onboard import FitShape, OnboardConfig
 
     d = OnboardConfig()
-    h = sub.add_parser("hand", help="onboard a hand from its URDF or MJCF")
+    h = sub.add_parser("hand", help="onboard a hand from its URDF or MJCF, check it or show it")
     hs = h.add_subparsers(dest="hand_command", required=True)
     a = hs.add_parser("add", help="write a hand spec for a URDF or MJCF hand (use it with --hand SPEC.json)",
                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -29,11 +30,25 @@ def add_hand_parser(sub) -> None:
     a.add_argument("--seed", type=int, default=d.seed, help="seed of the candidate sampling")
     a.add_argument("--pose", action="append", default=[], metavar="JOINT=RAD",
                    help="set one joint of the canonical pose (repeatable), e.g. to oppose a thumb")
+    k = hs.add_parser("check", help="check a hand: FK against MuJoCo/yourdfpy, candidates on the surface, canonical "
+                                    "pose free of self-penetration, joint limits and couplings (exit 1 on a failure)")
+    k.add_argument("hand", help="a built-in hand name or a hand spec .json")
+    k.add_argument("--poses", type=positive_int, default=16, help="random poses for the FK check (default: 16)")
+    k.add_argument("--seed", type=seed_arg, default=0, help="seed of the random poses (default: 0)")
+    w = hs.add_parser("show", help="write a PNG of a hand in its canonical pose from 3 views, with its contact "
+                                   "candidates, penetration spheres and palm normal")
+    w.add_argument("hand", help="a built-in hand name or a hand spec .json")
+    w.add_argument("--out", default=None, help="the PNG to write; missing folders are created (default: NAME_hand.png)")
+    w.add_argument("--tile", type=positive_int, default=320, help="size of each view [pixels] (default: 320)")
 
 
 def cmd_hand(a) -> int:
     from dgn_warp.hands.onboard import FitShape, OnboardConfig, onboard, write_spec
 
+    if a.hand_command != "add":
+        from dgn_warp.cli.hand_inspect import run
+
+        return run(a)
     if not 0 <= a.open_fraction <= 1:
         raise InputError("--open-fraction", f"must lie in [0, 1], got {a.open_fraction}")
     if not a.name or any(c in a.name for c in "/\\"):
