@@ -7,7 +7,8 @@ import pytest
 
 from dgn_warp.cli import main
 from dgn_warp.errors import InputError
-from dgn_warp.grasps import ENERGY_TERMS, GraspSet
+from dgn_warp.energy_terms import ENERGY_TERMS
+from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import load_hand
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_wxyz, wxyz_to_matrix
 from dgn_warp.reference_format import (ReferenceLayout, euler_sxyz_to_matrix, load_reference, save_reference,
