@@ -39,7 +39,7 @@ def is_config_dict(obj) -> bool:
 def to_config_dict(grasps, scale: float) -> dict:
     """The config dict of every grasp of a GraspSet (object scale ``scale`` [m])."""
     from dgn_warp.hands.kinematics import wxyz_to_matrix
-    from dgn_warp.reference_format import EXTRA_FIELDS, field_values
+    from dgn_warp.grasp_file_fields import EXTRA_FIELDS, field_values
 
     n = len(grasps)
     out = {
@@ -67,7 +67,7 @@ def config_dict_entries(d: dict, joint_names, *, what: str) -> list[dict]:
     """A config dict as the reference's list of ``{"scale", "qpos", ...}`` entries (see
     :func:`dgn_warp.reference_format.from_reference`), its joint angles named by the file's ``joint_names`` or, in
     a file without them, by ``joint_names`` (the hand's order)."""
-    from dgn_warp.reference_format import EXTRA_FIELDS, ROTATION_KEYS, TRANSLATION_KEYS, matrix_to_euler_sxyz
+    from dgn_warp.grasp_file_fields import EXTRA_FIELDS, ROTATION_KEYS, TRANSLATION_KEYS, matrix_to_euler_sxyz
 
     try:
         trans = np.asarray(d["trans"], dtype=np.float64)

@@ -26,7 +26,6 @@ Each check returns a :class:`CheckResult` (a name, pass/fail and a one-line deta
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -36,27 +35,10 @@ from dgn_warp.errors import InputError
 from . import load_hand, read_spec
 from .kinematics import link_transforms, quat_to_matrix
 from .model import GeomType, HandModel
+from .check_config import CheckConfig, CheckResult
 from .primitives import primitive_distance
 
-__all__ = ["CheckConfig", "CheckResult", "check_hand", "format_checks"]
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class CheckConfig:
-    fk_poses: int = 16  # random joint vectors compared with the reference
-    fk_tolerance: float = 1e-6  # [m] for positions; the same number bounds rotation-matrix entries
-    surface_tolerance: float = 1e-5  # [m] candidate distance from its primitive's surface (specs round to 1 um)
-    normal_min_cos: float = 0.95  # stored normal vs the surface normal
-    penetration_tolerance: float = 1e-3  # [m] allowed depth between primitives of non-adjacent links
-    penetration_spacing: float = 1e-3  # [m] surface sample spacing of the penetration measurement
-    seed: int = 0
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class CheckResult:
-    name: str
-    passed: bool
-    detail: str
+__all__ = ["check_hand", "format_checks"]
 
 
 # --- primitive geometry ---------------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from .spec_kinematics import resolve_path as _resolve
-from .check import CheckConfig, CheckResult
+from .check_config import CheckConfig, CheckResult
 from .kinematics import link_transforms, quat_to_matrix
 from .model import GeomType, HandModel
 

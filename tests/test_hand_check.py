@@ -9,7 +9,8 @@ import pytest
 
 from dgn_warp.cli import main
 from dgn_warp.hands import builtin_hands, load_hand, read_spec
-from dgn_warp.hands.check import CheckConfig, check_hand, primitive_penetration
+from dgn_warp.hands.check import check_hand, primitive_penetration
+from dgn_warp.hands.check_config import CheckConfig
 from dgn_warp.hands.check_fk import check_fk
 from dgn_warp.hands.kinematics import link_transforms
 from test_hand_add import _write_box_hand

@@ -7,7 +7,8 @@ from scipy.spatial.transform import Rotation
 from dgn_warp.errors import InputError
 from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.grasps import GraspSet
-from dgn_warp.reference_format import (euler_sxyz_to_matrix, load_reference, matrix_to_euler_sxyz, save_reference,
+from dgn_warp.grasp_file_fields import euler_sxyz_to_matrix, matrix_to_euler_sxyz
+from dgn_warp.reference_format import (load_reference, save_reference,
                                        to_reference)
 
 

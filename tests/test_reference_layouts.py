@@ -11,7 +11,8 @@ from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import load_hand
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_wxyz, wxyz_to_matrix
-from dgn_warp.reference_format import (ReferenceLayout, euler_sxyz_to_matrix, load_reference, save_reference,
+from dgn_warp.grasp_file_fields import euler_sxyz_to_matrix
+from dgn_warp.reference_format import (ReferenceLayout, load_reference, save_reference,
                                        to_reference)
 
 # the allegro branch's grasp_generation/main.py: translation_names, rot_names and joint_names of its qpos dicts

@@ -7,7 +7,8 @@ import sys
 
 def cmd_hand_check(a) -> int:
     """Print the table of :mod:`dgn_warp.hands.check`; 1 when a check fails."""
-    from dgn_warp.hands.check import CheckConfig, check_hand, format_checks
+    from dgn_warp.hands.check import check_hand, format_checks
+    from dgn_warp.hands.check_config import CheckConfig
 
     hand, results = check_hand(a.hand, CheckConfig(fk_poses=a.poses, seed=a.seed))
     print(f"hand {hand.name}: {hand.num_joints} joints, {hand.num_links} links, {len(hand.geom_names)} primitives, "
