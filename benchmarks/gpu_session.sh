@@ -7,8 +7,11 @@
 set -uo pipefail
 # The package maps kernels/, hands/ and stages/ into dgn_warp (setuptools package-dir); mirror that with links.
 # (pytest runs with -P: the checkout's own dgn_warp/ on sys.path would hide the mirror, and with it the mapping.)
-mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
-for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
+# DGN_MIRROR_DONE=1 skips this, for stages started side by side after one call made the mirror.
+if [ -z "${DGN_MIRROR_DONE:-}" ]; then
+  mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
+  for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
+fi
 export PYTHONPATH=/tmp/site:/tmp/pkg:$PWD PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >>"$OUT/gpu.txt"
