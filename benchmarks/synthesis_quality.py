@@ -3,6 +3,13 @@ penetration, and the time per optimizer step.
 
     python benchmarks/synthesis_quality.py --device cpu --objects mug,bottle --num 64 --steps 3000
     python benchmarks/synthesis_quality.py --objects thin --num 16 --steps 1000     # the thin and flat shapes
+    python benchmarks/synthesis_quality.py --objects builtin --validate              # + the three protocols
+
+With ``--validate`` the grasps that pass the filter are validated under the three protocols of
+``dgn-warp validate --protocol`` and printed side by side, as % of the kept grasps: ``dgn`` (DexGraspNet's
+criterion: the object still touches the hand in all 6 directions), ``strict`` (our 2 cm / 15 deg, the same
+simulation) and ``dgb`` (DexGraspBench/BODex's physics and 5 cm / 15 deg test, a second simulation). "strict fails
++x..-z" counts, over the kept grasps that fail strict, how many fail each gravity direction.
 
 Figures are over the grasps that pass the filter (the ones a dataset keeps); "all" columns cover every grasp.
 Contact distance is each grasp's largest |signed distance| over its contacts; penetration is each grasp's deepest
@@ -11,8 +18,8 @@ the filter, how many fail each term (``dgn_warp.metrics.failure_breakdown``; a g
 cd = contact distance, pen = penetration, fc = E_fc, spen = E_spen, jnt = E_joints. "ms/step" is the optimizer's
 wall time divided by the steps (the whole batch per step).
 
-Besides the built-in objects (``dgn-warp info``), ``--objects`` takes these thin and flat shapes, built here in
-metres and loaded at their own size (``thin`` = all five):
+Besides the built-in objects (``dgn-warp info``; ``builtin`` = all six), ``--objects`` takes these thin and flat
+shapes, built here in metres and loaded at their own size (``thin`` = all five):
 
 - ``plate3mm``: a disc 12 cm across and 3 mm thick;
 - ``bowl``: a shallow bowl, a 3 mm spherical shell (radius 12 cm) cut 2.5 cm deep, ~14 cm across;
@@ -29,6 +36,8 @@ import tempfile
 import time
 
 THIN_SHAPES = ("plate3mm", "bowl", "cup", "rod5mm", "flatbox")
+BUILTIN = ("mug", "bottle", "plate", "box", "cylinder", "sphere")
+GROUPS = {"thin": THIN_SHAPES, "builtin": BUILTIN}
 
 
 def thin_shape(name: str):
@@ -74,10 +83,12 @@ def load(name: str, folder: str):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--objects", default="mug,bottle", help="comma-separated; 'thin' = " + ",".join(THIN_SHAPES))
+    ap.add_argument("--objects", default="mug,bottle",
+                    help="comma-separated; 'thin' = " + ",".join(THIN_SHAPES) + ", 'builtin' = " + ",".join(BUILTIN))
     ap.add_argument("--num", type=int, default=64)
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--validate", action="store_true", help="validate the kept grasps under the three protocols")
     a = ap.parse_args()
 
     import numpy as np
@@ -90,11 +101,14 @@ def main() -> None:
     from dgn_warp.metrics import failure_breakdown
     from dgn_warp.pipeline.synthesizer import synthesize
 
-    names = [n for item in a.objects.split(",") for n in (THIN_SHAPES if item == "thin" else (item,))]
+    names = [n for item in a.objects.split(",") for n in GROUPS.get(item, (item,))]
     hand = load_hand("shadow", visuals=False)
     print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
-    print(f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
-          f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
+    head = (f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
+            f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
+    if a.validate:
+        head += f" {'kept':>5} {'dgn %':>6} {'strict %':>8} {'dgb %':>6} {'strict fails +x/-x/+y/-y/+z/-z':>31}"
+    print(head)
     with tempfile.TemporaryDirectory() as folder:
         for name in names:
             obj = load(name, folder)
@@ -111,9 +125,37 @@ def main() -> None:
             f = lambda x: float(np.mean(x[sel])) if sel.any() else float("nan")  # noqa: E731
             mx = float(np.max(g.max_penetration[sel])) if sel.any() else float("nan")
             ms = 1000 * result.timings["optimize"] / a.steps
-            print(f"{name:>9} {size:>14} {100 * p.mean():>7.1f} {terms:>35} {f(g.terms['E_fc']):>7.3f} "
-                  f"{1000 * f(g.contact_distance_max):>11.2f} {1000 * mx:>11.2f} {float(np.mean(g.terms['E_fc'])):>9.3f} "
-                  f"{ms:>8.1f} {dt:>7.1f}", flush=True)
+            row = (f"{name:>9} {size:>14} {100 * p.mean():>7.1f} {terms:>35} {f(g.terms['E_fc']):>7.3f} "
+                   f"{1000 * f(g.contact_distance_max):>11.2f} {1000 * mx:>11.2f} "
+                   f"{float(np.mean(g.terms['E_fc'])):>9.3f} {ms:>8.1f} {dt:>7.1f}")
+            if a.validate:
+                row += " " + protocol_cells(hand, obj, g, a.device)
+            print(row, flush=True)
+
+
+def protocol_cells(hand, obj, grasps, device) -> str:
+    """The validation columns of one row: kept count, % of the kept grasps succeeding under each protocol, and
+    the strict failures per gravity direction."""
+    import numpy as np
+
+    from dgn_warp.metrics import failure_breakdown
+    from dgn_warp.objects import convex_decomposition
+    from dgn_warp.validation import ValidationConfig, ValidationProtocol, protocol_config, validate_grasps
+
+    kept = np.asarray(grasps.passed_filter, dtype=bool)
+    if not kept.any():
+        return f"{0:>5} {'-':>6} {'-':>8} {'-':>6} {'-':>31}"
+    base = ValidationConfig()
+    parts = convex_decomposition(obj, threshold=base.coacd_threshold, max_parts=base.coacd_max_parts)
+    dgn = validate_grasps(hand, obj, grasps, config=base, device=device, progress=False, mask=kept,
+                          object_parts=parts)
+    dgb = validate_grasps(hand, obj, grasps, config=protocol_config(ValidationProtocol.DEXGRASPBENCH),
+                          device=device, progress=False, mask=kept, object_parts=parts)
+    pct = lambda ok: 100.0 * float(np.mean(np.asarray(ok)[kept]))  # noqa: E731
+    dirs = failure_breakdown(dgn).strict_directions
+    dirs = "/".join(str(c) for c in dirs) if dirs is not None else "-"
+    return (f"{int(kept.sum()):>5} {pct(dgn.sim_success):>6.1f} {pct(dgn.sim_success_strict):>8.1f} "
+            f"{pct(dgb.sim_success_strict):>6.1f} {dirs:>31}")
 
 
 if __name__ == "__main__":
