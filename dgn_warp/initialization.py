@@ -23,14 +23,22 @@ class InitConfig:
     """Initialization parameters.
 
     The reference inflates the hull by 0.2 m and backs the palm off 0.2–0.3 m, sized for 6000 steps. Here the
-    back-off is measured from the hull to the hand's *nearest geometry* (its reach in front of the palm, computed
-    from the canonical pose), so the hand starts just clear of the object whatever its size.
+    palm anchors are drawn from the hull inflated as the reference's (which sets the spread of approach
+    directions), but the back-off is measured from the hull itself to the hand's *nearest geometry* (its reach
+    in front of the palm, computed from the canonical pose), so the hand starts just clear of the object whatever
+    its size.
     """
 
     backoff: tuple[float, float] = (0.005, 0.025)  # [m] gap between hull and the hand's front, uniform in range
+    # [m] the palm anchors are spread over the hull inflated by this much (the reference's 0.2 m), so approach
+    # directions spread over the sphere of directions instead of following the hull's face area: a flat
+    # object's two faces hold nearly all of its hull's area. On a 3 mm plate 83 % of 64 bare-hull anchors face a
+    # face (within 45 deg), 39 % inflated by 0.2 m (29 % for uniform directions), and the rim gets the rest.
+    # 0 spreads them over the hull itself.
+    hull_inflation: float = 0.2
     cone_half_angle: float = math.pi / 6  # [rad] jitter of the approach direction about the inward hull normal
     joint_jitter: float = 0.1  # truncated-normal sigma as a fraction of each joint's range
-    hull_samples: int = 4000  # hull surface samples the palm anchors are spread over (and their period)
+    hull_samples: int = 4000  # samples of the inflated hull the palm anchors are drawn from (and their period)
 
 
 def hand_reach(hand: HandModel) -> float:
@@ -80,9 +88,36 @@ def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3)[None] + s * k + (1 - c) * (k @ k)
 
 
+def _support_points(vertices: np.ndarray, directions: np.ndarray, chunk_bytes: int = 1 << 26) -> np.ndarray:
+    """Index (D,) of the vertex of ``vertices`` (V, 3) farthest along each of ``directions`` (D, 3), computed in
+    chunks of at most ``chunk_bytes`` of projections."""
+    step = max(1, chunk_bytes // (8 * max(len(vertices), 1)))
+    return np.concatenate([np.argmax(vertices @ directions[i:i + step].T, axis=0)
+                           for i in range(0, len(directions), step)])
+
+
+def _mean_width(vertices: np.ndarray, n_dir: int = 256) -> float:
+    """[m] the mean width of the convex hull of ``vertices`` (V, 3), over ``n_dir`` Fibonacci directions."""
+    from dgn_warp.sampling import fibonacci_sphere
+
+    u = fibonacci_sphere(n_dir)
+    hi = vertices[_support_points(vertices, u)]
+    lo = vertices[_support_points(vertices, -u)]
+    return float(np.mean(np.sum((hi - lo) * u, axis=1)))
+
+
 @dataclasses.dataclass(frozen=True)
 class PalmAnchors:
     """Where palms start on one object: points on its convex hull in farthest-point order, with outward normals.
+
+    They are samples of the hull inflated by ``hull_inflation`` r (the Minkowski sum of the hull and a ball of
+    radius r), each stored as the hull point it grew from and its outward normal there. Steiner's formula splits
+    the inflated surface's area into the hull's faces moved out (area A), edges swept into cylinders and vertices
+    into spherical pieces (together 4 pi r w + 4 pi r^2, w the mean width). So a share A / total of the samples
+    are hull-surface samples with their face normals, and the rest are support points: a uniform random direction
+    u and the hull vertex farthest along it, normal u (the edge cylinders are drawn as the vertex pieces next to
+    them, which keeps the directions and moves the point to the edge's end). Farthest-point order runs on the
+    inflated points (anchor + r normal), so the first anchors spread over directions as well as positions.
 
     Grasp i starts at anchor ``i mod hull_samples``. Farthest-point order is greedy, so its first k points do not
     depend on how many more are computed: the first grasps of a job are spread over the object as well as all of
@@ -103,12 +138,23 @@ class PalmAnchors:
 
         rng = np.random.default_rng(seed)
         hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
-        samples, face = trimesh.sample.sample_surface(hull, config.hull_samples, seed=int(rng.integers(2**31)))
-        start = int(np.random.default_rng(int(rng.integers(2**31))).integers(len(samples)))
-        order = farthest_point_order(samples, min(count, config.hull_samples), start=start)
-        return cls(points=np.asarray(samples[order], dtype=np.float64),
-                   normals=np.asarray(hull.face_normals[face[order]], dtype=np.float64),
-                   hull_samples=int(config.hull_samples))
+        r, m = float(config.hull_inflation), int(config.hull_samples)
+        area = float(hull.area)
+        hv = np.asarray(hull.vertices, dtype=np.float64)
+        side = 4 * math.pi * r * (_mean_width(hv) + r) if r > 0 else 0.0  # edges' and vertices' share of the area
+        n_face = min(m, max(1, int(round(m * area / (area + side)))))
+        samples, face = trimesh.sample.sample_surface(hull, n_face, seed=int(rng.integers(2**31)))
+        points = np.asarray(samples, dtype=np.float64)
+        normals = np.asarray(hull.face_normals[face], dtype=np.float64)
+        start_rng = np.random.default_rng(int(rng.integers(2**31)))
+        if n_face < m:
+            u = np.random.default_rng(int(rng.integers(2**31))).normal(size=(m - n_face, 3))
+            u /= np.linalg.norm(u, axis=1, keepdims=True)
+            points = np.concatenate([points, hv[_support_points(hv, u)]])
+            normals = np.concatenate([normals, u])
+        start = int(start_rng.integers(len(points)))
+        order = farthest_point_order(points + r * normals, min(count, m), start=start)
+        return cls(points=points[order], normals=normals[order], hull_samples=m)
 
     def take(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Anchor points (n, 3) and outward normals (n, 3) of the grasps with these indices."""

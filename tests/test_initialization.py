@@ -52,3 +52,26 @@ def test_a_grasps_initial_pose_depends_on_its_key_not_its_batch(shadow):
     np.testing.assert_array_equal(few.points, anchors.points[:5])
     # another job key gives other poses on the same anchors
     assert not np.allclose(initial_poses(shadow, anchors, GraspKeys.of(8, np.arange(12))), everything)
+
+
+def test_inflated_hull_anchors_spread_approaches_over_directions():
+    """Anchors sample the hull inflated by ``hull_inflation``: each is a hull point with a supporting plane's
+    normal (every hull vertex behind the plane, so a palm backed off along it starts clear), and on a flat plate
+    they approach the rim far more often than bare-hull anchors, which follow the faces' area."""
+    import math
+
+    from dgn_warp.objects import convex_hull_mesh
+
+    obj = load_object("plate", scale=0.1)
+    hull = convex_hull_mesh(obj.vertices)
+    lo, hi = obj.vertices.min(0), obj.vertices.max(0)
+    thin = np.eye(3)[int(np.argmin(hi - lo))]
+    face_on = {}
+    for r in (0.0, 0.2):
+        a = PalmAnchors.build(obj.vertices, obj.faces, 256, seed=1, config=InitConfig(hull_inflation=r))
+        np.testing.assert_allclose(np.linalg.norm(a.normals, axis=1), 1.0, atol=1e-9)
+        reach = np.max((hull.vertices[None] - a.points[:, None]) @ a.normals[..., None], axis=(1, 2))
+        assert reach.max() < 1e-9 * max(1.0, float(np.ptp(obj.vertices))) + 1e-9, "a supporting plane per anchor"
+        face_on[r] = float(np.mean(np.abs(a.normals @ thin) > math.cos(math.radians(30))))
+    # the plate's hull is ~90 % faces by area; inflated by 0.2 m the faces' share of the surface is small
+    assert face_on[0.0] > 0.6 and face_on[0.2] < 0.45, face_on

@@ -97,3 +97,17 @@ def test_results_do_not_depend_on_the_batch_size(shadow):
     # the key includes the object's code: another name for the same mesh gives other grasps
     other = synthesize(shadow, obj, cfg, device="cpu", progress=False, code="box_copy")
     assert not np.array_equal(other.grasps.root_position, whole.grasps.root_position)
+
+
+def test_a_short_run_on_a_3mm_plate_keeps_some_grasps(shadow, tmp_path):
+    """The thin-shape guard: 32 grasps x 2000 steps on a disc 12 cm across and 3 mm thick keep some grasps.
+    Measured with this toolchain: 7 of 32 (5 with the anchors on the bare hull, so this guards against thin
+    shapes breaking, not for the initialization's gain, which test_initialization checks); the bound leaves room
+    for another toolchain's trajectories (the annealer is chaotic)."""
+    path = tmp_path / "plate3mm.stl"
+    trimesh.creation.cylinder(radius=0.06, height=0.003, sections=96).export(path)
+    obj = load_object(str(path), scale=0.06)
+    assert np.ptp(obj.vertices, axis=0).min() < 0.0031
+    g = synthesize(shadow, obj, SynthesisConfig(num_grasps=32, annealing=AnnealingConfig(steps=2000)),
+                   device="cpu", progress=False).grasps
+    assert g.passed_filter.sum() >= 2, f"{g.passed_filter.sum()} of 32 grasps passed the filter on the plate"
