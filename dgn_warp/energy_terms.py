@@ -120,7 +120,7 @@ class Penetration(EnergyTerm):
                       inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, e.geom_rot, e.geom_pos],
                       outputs=[value])
             wp.launch(energy_kernels.sphere_penetration, dim=(n, S), device=dev,
-                      inputs=[obj.mesh.id, h.sphere_radius, obj.lower, obj.upper, e.bury_reach, obj.winding,
+                      inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell, e.bury_reach, obj.winding,
                               e.sphere_pos], outputs=[value])
             return
         d_rot, d_pos, sphere_d_pos = buffers["d_rot"], buffers["d_pos"], buffers["sphere_d_pos"]
@@ -134,7 +134,7 @@ class Penetration(EnergyTerm):
 
             tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
         wp.launch(penetration_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
-                  inputs=[obj.mesh.id, h.sphere_radius, obj.lower, obj.upper, e.bury_reach, obj.winding,
+                  inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell, e.bury_reach, obj.winding,
                           e.sphere_pos], outputs=[value, sphere_d_pos], record_tape=False)
         if tape is not None:
             def sphere_backward():

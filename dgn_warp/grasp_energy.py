@@ -105,6 +105,6 @@ class GraspEnergy:
                   inputs=[h.geom_type, h.geom_size, self.obj.surface_points, self.geom_rot, self.geom_pos],
                   outputs=[depth])
         wp.launch(penetration.sphere_depth, dim=(n, self.num_spheres), device=dev,
-                  inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.lower, self.obj.upper, self.bury_reach,
+                  inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.sign_grid, self.obj.grid_origin, self.obj.grid_cell, self.bury_reach,
                           self.obj.winding, self.sphere_pos], outputs=[depth])
         return depth.numpy()

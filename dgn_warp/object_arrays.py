@@ -9,16 +9,24 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from dgn_warp.kernels.object_sdf import object_sdf_grid
+
 
 class ObjectArrays:
     """The object on a device: a ``wp.Mesh`` (vertices [m], object frame) and its surface samples (P, 3) [m].
 
     ``winding`` selects the sign test of the signed distance: None picks the fast face-normal test for watertight
     meshes and the winding number (robust to holes) otherwise.
+
+    ``sign_grid`` (X, Y, Z) [m] holds the signed distance (winding-number sign) at the centres of cubic cells of
+    edge ``grid_cell`` [m] from ``grid_origin`` [m], ``grid_cells`` along the longest side of the bounding box,
+    which the grid covers. The penetration kernels use it only to skip the buried-sphere query for spheres it
+    proves outside (``kernels.object_sdf.certainly_outside``), so it changes no result, only the cost: that query
+    otherwise grows with the face count (measured: ``benchmarks/step_vs_faces.py``).
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None,
-                 winding: bool | None = None):
+                 winding: bool | None = None, grid_cells: int = 32):
         device = wp.get_device(device)
         if winding is None:
             from dgn_warp.mesh_topology import is_watertight
@@ -31,8 +39,15 @@ class ObjectArrays:
         self.mesh = wp.Mesh(points=self.points, indices=self.indices, support_winding_number=True)
         self.surface_points = wp.array(np.asarray(surface_points, np.float32), dtype=wp.vec3, device=device)
         self.radius = float(np.linalg.norm(vertices, axis=1).max())  # [m]
-        self.lower = wp.vec3(*np.asarray(vertices).min(axis=0).tolist())  # [m] bounding box
-        self.upper = wp.vec3(*np.asarray(vertices).max(axis=0).tolist())
+        lo, hi = np.asarray(vertices, np.float64).min(axis=0), np.asarray(vertices, np.float64).max(axis=0)
+        self.grid_cell = float(max(np.max(hi - lo), 1e-6) / grid_cells)  # [m]
+        dims = tuple(int(d) for d in np.maximum(np.ceil((hi - lo) / self.grid_cell), 1))
+        # centre the grid on the box: it covers the bounding box with at most one cell to spare per axis
+        self.grid_origin = wp.vec3(*(0.5 * (lo + hi) - 0.5 * self.grid_cell * np.asarray(dims)).tolist())  # [m]
+        self.sign_grid = wp.zeros(dims, dtype=float, device=device)
+        wp.launch(object_sdf_grid, dim=dims, device=device,
+                  inputs=[self.mesh.id, self.grid_origin, self.grid_cell, 10.0 * self.radius + 1.0],
+                  outputs=[self.sign_grid])
 
     @classmethod
     def upload(cls, obj, surface_points: np.ndarray, device=None) -> "ObjectArrays":

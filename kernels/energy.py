@@ -107,8 +107,9 @@ def sphere_penetration(
     # Model:
     mesh: wp.uint64,
     sphere_radius: wp.array[float],  # (S,) [m]
-    lower: wp.vec3,  # [m] object bounding box
-    upper: wp.vec3,
+    grid: wp.array3d[float],  # (X, Y, Z) [m] the object's sign grid (ObjectArrays.sign_grid)
+    grid_origin: wp.vec3,  # [m] corner of the grid
+    grid_cell: float,  # [m] cell edge
     max_dist: float,  # [m] query radius for buried spheres
     winding: bool,
     # Inputs:
@@ -117,7 +118,8 @@ def sphere_penetration(
     e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
 ):
     g, s = wp.tid()
-    pen = object_penetration(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist, winding)
+    pen = object_penetration(mesh, sphere_pos_in[g, s], sphere_radius[s], grid, grid_origin, grid_cell,
+                             max_dist, winding)
     if pen > 0.0:
         wp.atomic_add(e_pen_out, g, pen)
 

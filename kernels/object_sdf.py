@@ -61,22 +61,61 @@ def object_sdf_points(
     normal_out[i] = n
 
 
+@wp.kernel
+def object_sdf_grid(
+    # Model:
+    mesh: wp.uint64,
+    origin: wp.vec3,  # [m] corner of the grid
+    cell: float,  # [m] cell edge
+    max_dist: float,  # [m] query radius
+    # Outputs:
+    grid_out: wp.array3d[float],  # (X, Y, Z) [m] signed distance at the cell centres (winding-number sign)
+):
+    i, j, k = wp.tid()
+    c = origin + cell * wp.vec3(float(i) + 0.5, float(j) + 0.5, float(k) + 0.5)
+    d, n = object_sdf(mesh, c, max_dist, True)
+    grid_out[i, j, k] = d
+
+
 @wp.func
-def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3, reach: float,
-                       winding: bool):
+def in_grid(grid: wp.array3d[float], origin: wp.vec3, cell: float, x: wp.vec3) -> bool:
+    """Whether ``x`` lies in the box the grid covers (which contains the object's bounding box)."""
+    u = (x - origin) / cell
+    return (u[0] > 0.0 and u[1] > 0.0 and u[2] > 0.0 and u[0] < float(grid.shape[0]) and u[1] < float(grid.shape[1])
+            and u[2] < float(grid.shape[2]))
+
+
+@wp.func
+def certainly_outside(grid: wp.array3d[float], origin: wp.vec3, cell: float, x: wp.vec3) -> bool:
+    """True only if ``x`` is outside the object: the centre c of the cell holding it (the nearest boundary cell
+    for points off the grid) is outside by more than |x - c|, and the signed distance is 1-Lipschitz. False says
+    nothing (x may be either side)."""
+    u = (x - origin) / cell
+    i = wp.clamp(int(wp.floor(u[0])), 0, grid.shape[0] - 1)
+    j = wp.clamp(int(wp.floor(u[1])), 0, grid.shape[1] - 1)
+    k = wp.clamp(int(wp.floor(u[2])), 0, grid.shape[2] - 1)
+    c = origin + cell * wp.vec3(float(i) + 0.5, float(j) + 0.5, float(k) + 0.5)
+    return grid[i, j, k] > wp.length(x - c) + 1.0e-6
+
+
+@wp.func
+def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.array3d[float], origin: wp.vec3,
+                       cell: float, reach: float, winding: bool):
     """How deep [m] a sphere of ``radius`` at ``x`` reaches into the object (0 when clear).
 
     Bounded closest-point queries keep this cheap for the hundreds of hand spheres per grasp. A sphere with no
-    surface within its radius is checked for being buried only when its centre is inside the object's bounding
-    box, and only to ``reach`` [m] deep.
+    surface within its radius is checked for being buried (to ``reach`` [m] deep) only when its centre is in the
+    box of the object's sign grid (``object_sdf_grid``) and the grid cannot tell that it is outside: that deep
+    query is the one whose cost grows with the face count, and most hand spheres near a convex object sit in its
+    bounding box but outside it.
     """
-    pen, grad = object_penetration_grad(mesh, x, radius, lower, upper, reach, winding)
+    pen, grad = object_penetration_grad(mesh, x, radius, grid, origin, cell, reach, winding)
     return pen
 
 
 @wp.func
-def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, lower: wp.vec3, upper: wp.vec3,
-                            reach: float, winding: bool):
+def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.array3d[float], origin: wp.vec3,
+                            cell: float, reach: float, winding: bool):
     """``object_penetration`` and its gradient with respect to ``x`` (the closest point held fixed)."""
     pen = float(0.0)
     grad = wp.vec3(0.0)
@@ -92,10 +131,8 @@ def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, lower: w
                 grad = -q.sign * diff / dist
             else:
                 grad = -wp.mesh_eval_face_normal(mesh, q.face)
-    else:
-        inside_box = x[0] > lower[0] and x[1] > lower[1] and x[2] > lower[2]
-        inside_box = inside_box and x[0] < upper[0] and x[1] < upper[1] and x[2] < upper[2]
-        if inside_box:
+    elif in_grid(grid, origin, cell, x):
+        if not certainly_outside(grid, origin, cell, x):
             deep = closest_point(mesh, x, reach, winding)
             if deep.result:
                 if deep.sign < 0.0:

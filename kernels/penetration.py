@@ -39,8 +39,9 @@ def sphere_depth(
     # Model:
     mesh: wp.uint64,
     sphere_radius: wp.array[float],  # (S,) [m]
-    lower: wp.vec3,  # [m] object bounding box
-    upper: wp.vec3,
+    grid: wp.array3d[float],  # (X, Y, Z) [m] the object's sign grid (ObjectArrays.sign_grid)
+    grid_origin: wp.vec3,  # [m] corner of the grid
+    grid_cell: float,  # [m] cell edge
     max_dist: float,
     winding: bool,
     # Inputs:
@@ -49,7 +50,8 @@ def sphere_depth(
     depth_out: wp.array[float],  # (n_grasp,) [m], max over spheres of (radius - object distance); init to 0
 ):
     g, s = wp.tid()
-    pen = object_penetration(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist, winding)
+    pen = object_penetration(mesh, sphere_pos_in[g, s], sphere_radius[s], grid, grid_origin, grid_cell,
+                             max_dist, winding)
     if pen > 0.0:
         wp.atomic_max(depth_out, g, pen)
 
@@ -143,8 +145,9 @@ def sphere_penetration_fused(
     # Model:
     mesh: wp.uint64,
     sphere_radius: wp.array[float],  # (S,) [m]
-    lower: wp.vec3,
-    upper: wp.vec3,
+    grid: wp.array3d[float],  # (X, Y, Z) [m] the object's sign grid (ObjectArrays.sign_grid)
+    grid_origin: wp.vec3,  # [m] corner of the grid
+    grid_cell: float,  # [m] cell edge
     max_dist: float,
     winding: bool,
     # Inputs:
@@ -155,8 +158,8 @@ def sphere_penetration_fused(
 ):
     """``sphere_penetration`` and its gradient in one pass, so the backward pass repeats no mesh query."""
     g, s = wp.tid()
-    pen, grad = object_penetration_grad(mesh, sphere_pos_in[g, s], sphere_radius[s], lower, upper, max_dist,
-                                        winding)
+    pen, grad = object_penetration_grad(mesh, sphere_pos_in[g, s], sphere_radius[s], grid, grid_origin, grid_cell,
+                                        max_dist, winding)
     if pen > 0.0:
         wp.atomic_add(e_pen_out, g, pen)
     d_pos_out[g, s] = grad

@@ -200,3 +200,50 @@ def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
     assert np.all(out[False][0] > 0)
     np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-4)
     np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-3, atol=1e-3)
+
+
+def test_sign_grid_matches_trimesh_and_covers_the_box(device):
+    """ObjectArrays.sign_grid holds the signed distance at its cell centres (trimesh as the reference), on a
+    non-convex ring, and its box contains the object's bounding box."""
+    mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.04)
+    obj = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:1], device, grid_cells=12)
+    grid = obj.sign_grid.numpy()
+    o, c = np.array(obj.grid_origin), obj.grid_cell
+    assert max(grid.shape) == 12
+    assert np.all(o <= mesh.bounds[0] + 1e-9) and np.all(o + c * np.array(grid.shape) >= mesh.bounds[1] - 1e-9)
+    idx = np.stack(np.meshgrid(*[np.arange(s) for s in grid.shape], indexing="ij"), -1).reshape(-1, 3)
+    centres = o + c * (idx + 0.5)
+    ref = -trimesh.proximity.signed_distance(mesh, centres)
+    assert (ref < 0).sum() > 20 and (ref > 0).sum() > 20
+    np.testing.assert_allclose(grid.reshape(-1), ref, atol=1e-5)
+
+
+def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
+    """The grid only skips the buried-sphere query where it proves a sphere outside: sphere depths with the real
+    grid equal those with a grid that proves nothing, for spheres inside, outside and straddling a non-convex
+    ring (and buried ones are found at all)."""
+    from dgn_warp.kernels.penetration import sphere_depth
+
+    mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.04)
+    obj = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:1], device, grid_cells=16)
+    rng = np.random.default_rng(4)
+    centres = rng.uniform(mesh.bounds[0] - 0.01, mesh.bounds[1] + 0.01, size=(4000, 3)).astype(np.float32)
+    radius = np.full(1, 0.002, np.float32)
+    inside = trimesh.proximity.signed_distance(mesh, centres) > 0.003  # buried beyond the sphere's radius
+    assert inside.sum() > 100 and (~inside).sum() > 1000
+    blind = wp.full(obj.sign_grid.shape, -1.0e9, dtype=float, device=device)  # "maybe inside" everywhere
+    out = {}
+    for label, grid in (("grid", obj.sign_grid), ("blind", blind)):
+        depth = wp.zeros(len(centres), dtype=float, device=device)
+        wp.launch(sphere_depth, dim=(len(centres), 1), device=device,
+                  inputs=[obj.mesh.id, wp.array(centres.reshape(-1, 1, 3), dtype=wp.vec3, device=device),
+                          wp.array(radius, dtype=float, device=device), grid, obj.grid_origin, obj.grid_cell, 0.05,
+                          obj.winding], outputs=[depth])
+        out[label] = depth.numpy()
+    np.testing.assert_array_equal(out["grid"], out["blind"])
+    assert np.all(out["grid"][inside] > 0.002)
+    # not vacuous: the grid proves most of the spheres outside (the same test as certainly_outside, on the host)
+    g, o, c = obj.sign_grid.numpy(), np.array(obj.grid_origin), obj.grid_cell
+    ijk = np.clip(np.floor((centres - o) / c).astype(int), 0, np.array(g.shape) - 1)
+    proved = g[tuple(ijk.T)] > np.linalg.norm(centres - (o + c * (ijk + 0.5)), axis=1)
+    assert proved.mean() > 0.2 and not proved[inside].any()
