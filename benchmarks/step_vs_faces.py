@@ -74,7 +74,7 @@ def main() -> None:
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.hands import load_hand
-    from dgn_warp.synthesis import synthesize
+    from dgn_warp.pipeline.synthesizer import synthesize
 
     hand = load_hand("shadow", visuals=False)
     with tempfile.TemporaryDirectory() as folder:

@@ -11,7 +11,7 @@ from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.hands import GeomType
-from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
 from dgn_warp.pose import JOINTS_START
 from dgn_warp.random_streams import GraspKeys
 from dgn_warp.kernels.object_sdf import object_sdf_points
@@ -35,7 +35,8 @@ def _value(E, term):
 
 def _poses(shadow, mesh, n, pull_in):
     """Initial poses moved toward the object so contacts, penetration and self-collision are all active."""
-    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, n, seed=3)
+    # anchors on the bare hull (hull_inflation=0): the pose these tests were tuned on, every term active
+    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, n, seed=3, config=InitConfig(hull_inflation=0.0))
     pose = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(n))).astype(np.float64)
     pose[:, :3] *= pull_in
     rng = np.random.default_rng(0)
@@ -236,9 +237,9 @@ def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
     for label, grid in (("grid", obj.sign_grid), ("blind", blind)):
         depth = wp.zeros(len(centres), dtype=float, device=device)
         wp.launch(sphere_depth, dim=(len(centres), 1), device=device,
-                  inputs=[obj.mesh.id, wp.array(centres.reshape(-1, 1, 3), dtype=wp.vec3, device=device),
-                          wp.array(radius, dtype=float, device=device), grid, obj.grid_origin, obj.grid_cell, 0.05,
-                          obj.winding], outputs=[depth])
+                  inputs=[obj.mesh.id, wp.array(radius, dtype=float, device=device), grid, obj.grid_origin,
+                          obj.grid_cell, 0.05, obj.winding,
+                          wp.array(centres.reshape(-1, 1, 3), dtype=wp.vec3, device=device)], outputs=[depth])
         out[label] = depth.numpy()
     np.testing.assert_array_equal(out["grid"], out["blind"])
     assert np.all(out["grid"][inside] > 0.002)

@@ -14,7 +14,7 @@ from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, EnergyTerm, Force
 from dgn_warp.filter import filter_term_failures, filter_terms, passes_filter
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.hand_arrays import HandArrays
-from dgn_warp.initialization import PalmAnchors, initial_poses
+from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
 from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.random_streams import GraspKeys
 
@@ -46,7 +46,8 @@ class RootHeight(EnergyTerm):
 def setup(shadow, device):
     mesh = trimesh.creation.box((0.08, 0.06, 0.1))
     obj = ObjectArrays(mesh.vertices, mesh.faces, trimesh.sample.sample_surface(mesh, 300, seed=0)[0], device)
-    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, 3, seed=1)
+    # anchors on the bare hull (hull_inflation=0): the pose this test was tuned on, penetration active
+    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, 3, seed=1, config=InitConfig(hull_inflation=0.0))
     pose = initial_poses(shadow, anchors, GraspKeys.of(1, np.arange(3))).astype(np.float32)
     pose[:, :3] *= 0.5  # pulled in: contacts, penetration active
     contacts = np.array([[3, 40, 77, 130], [10, 55, 91, 139], [0, 20, 60, 100]], np.int32)

@@ -60,7 +60,7 @@ def test_inflated_hull_anchors_spread_approaches_over_directions():
     they approach the rim far more often than bare-hull anchors, which follow the faces' area."""
     import math
 
-    from dgn_warp.objects import convex_hull_mesh
+    from dgn_warp.convex_parts import convex_hull_mesh
 
     obj = load_object("plate", scale=0.1)
     hull = convex_hull_mesh(obj.vertices)
