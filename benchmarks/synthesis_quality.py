@@ -139,8 +139,9 @@ def protocol_cells(hand, obj, grasps, device) -> str:
     import numpy as np
 
     from dgn_warp.metrics import failure_breakdown
-    from dgn_warp.objects import convex_decomposition
-    from dgn_warp.validation import ValidationConfig, ValidationProtocol, protocol_config, validate_grasps
+    from dgn_warp.convex_parts import convex_decomposition
+    from dgn_warp.pipeline.validator import validate_grasps
+    from dgn_warp.validation import ValidationConfig, ValidationProtocol, protocol_config
 
     kept = np.asarray(grasps.passed_filter, dtype=bool)
     if not kept.any():
