@@ -74,6 +74,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import numbers
 
 import warp as wp
 
@@ -110,6 +111,40 @@ class ValidationProtocol(enum.Enum):
         return "sim_success" if self is ValidationProtocol.DEXGRASPNET else "sim_success_strict"
 
 
+@dataclasses.dataclass(frozen=True)
+class _Range:
+    """The values a ValidationConfig field takes: finite numbers above ``low`` (from ``low`` when ``inclusive``),
+    integers only when ``integer``, and None when ``optional``. Declared next to each field with ``_checked``, so
+    no list of field names has to be kept in step with the fields."""
+
+    rule: str  # the error message's words
+    low: float
+    inclusive: bool
+    integer: bool = False
+    optional: bool = False
+
+    def check(self, what: str, v) -> None:
+        if v is None and self.optional:
+            return
+        ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (v >= self.low if self.inclusive else v > self.low) and (not self.integer or int(v) == v)
+        if not ok:
+            raise ValueError(f"{what} must be {self.rule}, got {v!r}")
+
+
+_POSITIVE_INT = _Range("a positive integer", 1, True, integer=True)
+_NON_NEGATIVE_INT = _Range("a non-negative integer", 0, True, integer=True)
+_POSITIVE = _Range("positive", 0, False)
+_NON_NEGATIVE = _Range("non-negative", 0, True)
+_POSITIVE_OR_NONE = _Range("positive or None", 0, False, optional=True)
+_POSITIVE_INT_OR_NONE = _Range("a positive integer or None", 1, True, integer=True, optional=True)
+
+
+def _checked(default, allowed: _Range):
+    """A dataclass field with this default, whose values ``allowed`` checks in ``__post_init__``."""
+    return dataclasses.field(default=default, metadata={"allowed": allowed})
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ValidationConfig:
     """Validation settings. Defaults follow the reference protocol (see the module docstring).
@@ -117,93 +152,62 @@ class ValidationConfig:
     Units: lengths [m], times [s], angles [deg] unless named ``_rad``, densities [kg/m³].
     """
 
-    steps: int = 100  # simulation steps per gravity direction
-    dt: float = 1.0 / 60.0  # [s] step length
-    substeps: int = 2  # solver substeps per step (the reference: 2); XPBD wants more (~8)
-    gravity: float = 9.8  # [m/s²] magnitude, applied along each of the 6 axis directions in turn
-    kp: float = 1000.0  # [N m/rad] joint PD stiffness
-    kd: float = 20.0  # [N m s/rad] joint PD damping (see the module docstring for the stability bound)
-    armature: float = 1.0e-2  # [kg m²] joint armature (reflected rotor inertia); see the module docstring
-    effort_limit: float = 1.0  # [N m] joint drive torque limit (the Shadow Hand MJCF: 0.7-2.4 N m)
-    contact_time_constant: float = 0.02  # [s] MuJoCo contact solref time constant (damping ratio 1)
-    density: float = 500.0  # [kg/m³] object density
-    hand_density: float = 1000.0  # [kg/m³] density of the hand's collision primitives (finger link masses)
-    friction: float = 3.0  # Coulomb friction coefficient of hand and object shapes
-    contact_gap: float = 0.005  # [m] contact detection distance (no force before touching)
-    squeeze_depth: float = 0.001  # [m] pre-squeeze: how far contacting links are pushed into the object
-    settle_steps: int = 10  # gravity-free steps before the test: the targets ramp to the squeeze over the first half
-    contact_threshold: float = 0.001  # [m] pre-squeeze: a link within this distance of the object is contacting
-    touch_distance: float = 0.002  # [m] end-of-run contact check: the object still touches the hand
-    max_displacement: float = 0.02  # [m] strict criterion: centre-of-mass travel relative to the palm
-    max_rotation_deg: float = 15.0  # [deg] strict criterion: rotation relative to the palm
-    max_penetration: float = 0.001  # [m] both criteria: max penetration depth
+    steps: int = _checked(100, _POSITIVE_INT)  # simulation steps per gravity direction
+    dt: float = _checked(1.0 / 60.0, _POSITIVE)  # [s] step length
+    substeps: int = _checked(2, _POSITIVE_INT)  # solver substeps per step (the reference: 2); XPBD wants more (~8)
+    gravity: float = _checked(9.8, _NON_NEGATIVE)  # [m/s²] magnitude, applied along each of the 6 axis directions in turn
+    kp: float = _checked(1000.0, _POSITIVE)  # [N m/rad] joint PD stiffness
+    kd: float = _checked(20.0, _POSITIVE)  # [N m s/rad] joint PD damping (see the module docstring for the stability bound)
+    armature: float = _checked(1.0e-2, _NON_NEGATIVE)  # [kg m²] joint armature (reflected rotor inertia); see the module docstring
+    effort_limit: float = _checked(1.0, _POSITIVE)  # [N m] joint drive torque limit (the Shadow Hand MJCF: 0.7-2.4 N m)
+    contact_time_constant: float = _checked(0.02, _POSITIVE)  # [s] MuJoCo contact solref time constant (damping ratio 1)
+    density: float = _checked(500.0, _POSITIVE)  # [kg/m³] object density
+    hand_density: float = _checked(1000.0, _POSITIVE)  # [kg/m³] density of the hand's collision primitives (finger link masses)
+    friction: float = _checked(3.0, _NON_NEGATIVE)  # Coulomb friction coefficient of hand and object shapes
+    contact_gap: float = _checked(0.005, _NON_NEGATIVE)  # [m] contact detection distance (no force before touching)
+    squeeze_depth: float = _checked(0.001, _NON_NEGATIVE)  # [m] pre-squeeze: how far contacting links are pushed into the object
+    settle_steps: int = _checked(10, _NON_NEGATIVE_INT)  # gravity-free steps before the test: the targets ramp to the squeeze over the first half
+    contact_threshold: float = _checked(0.001, _NON_NEGATIVE)  # [m] pre-squeeze: a link within this distance of the object is contacting
+    touch_distance: float = _checked(0.002, _POSITIVE)  # [m] end-of-run contact check: the object still touches the hand
+    max_displacement: float = _checked(0.02, _POSITIVE)  # [m] strict criterion: centre-of-mass travel relative to the palm
+    max_rotation_deg: float = _checked(15.0, _POSITIVE)  # [deg] strict criterion: rotation relative to the palm
+    max_penetration: float = _checked(0.001, _NON_NEGATIVE)  # [m] both criteria: max penetration depth
     simulate_penetrating: bool = False  # also simulate grasps that already fail the penetration test
-    surface_points: int = 2000  # object surface samples for the penetration depth (the reference: 2000)
-    sample_spacing: float = 0.003  # [m] spacing of the hand collision-surface samples (pre-squeeze, contact check)
-    coacd_threshold: float = 0.08  # CoACD concavity threshold of the object's collision parts
-    coacd_max_parts: int = 16  # at most this many convex parts
+    surface_points: int = _checked(2000, _POSITIVE_INT)  # object surface samples for the penetration depth (the reference: 2000)
+    sample_spacing: float = _checked(0.003, _POSITIVE)  # [m] spacing of the hand collision-surface samples (pre-squeeze, contact check)
+    coacd_threshold: float = _checked(0.08, _POSITIVE)  # CoACD concavity threshold of the object's collision parts
+    coacd_max_parts: int = _checked(16, _POSITIVE_INT)  # at most this many convex parts
     solver: ValidationSolver = ValidationSolver.AUTO
-    worlds_per_batch: int | None = None  # most worlds per model (many-world solvers); None: 6 * 256 CUDA, 6 * 64 CPU
-    auto_cpu_batch_threshold: int = 16  # AUTO on a CPU: MUJOCO_WARP from this many simulated grasps, else MUJOCO_CPU
+    worlds_per_batch: int | None = _checked(None, _POSITIVE_INT_OR_NONE)  # most worlds per model (many-world solvers); None: 6 * 256 CUDA, 6 * 64 CPU
+    auto_cpu_batch_threshold: int = _checked(16, _POSITIVE_INT)  # AUTO on a CPU: MUJOCO_WARP from this many simulated grasps, else MUJOCO_CPU
     mujoco_cone: str = "elliptic"  # MuJoCo friction cone: "elliptic" or "pyramidal"
-    mujoco_impratio: float = 10.0  # MuJoCo frictional-to-normal impedance ratio (>1: stiffer, less slip)
-    mujoco_iterations: int = 50  # MuJoCo solver iterations per substep
-    mujoco_ls_iterations: int = 50  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
-    xpbd_iterations: int = 8  # XPBD iterations per substep
+    mujoco_impratio: float = _checked(10.0, _POSITIVE)  # MuJoCo frictional-to-normal impedance ratio (>1: stiffer, less slip)
+    mujoco_iterations: int = _checked(50, _POSITIVE_INT)  # MuJoCo solver iterations per substep
+    mujoco_ls_iterations: int = _checked(50, _POSITIVE_INT)  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
+    xpbd_iterations: int = _checked(8, _POSITIVE_INT)  # XPBD iterations per substep
     cuda_graph: bool = True  # CUDA: capture the whole simulation loop once and replay it for every batch of worlds
     # -- protocol (see ValidationProtocol and dexgraspbench_config)
     protocol: ValidationProtocol = ValidationProtocol.DEXGRASPNET  # which criterion is the reported success
-    object_mass: float | None = None  # [kg] object mass regardless of its size (None: from density)
-    torsional_friction: float = 0.0  # [m] torsional friction coefficient; > 0: MuJoCo condim 4 contacts
-    pregrasp_distance: float = 0.0  # [m] start opened: contacting links backed off this far (0: start at the grasp)
-    pregrasp_steps: int = 0  # steps of the pregrasp -> grasp target ramp, at the start of the settle phase
-    squeeze_steps: int | None = None  # steps of the grasp -> squeeze ramp after it (None: settle_steps // 2, >= 1)
+    object_mass: float | None = _checked(None, _POSITIVE_OR_NONE)  # [kg] object mass regardless of its size (None: from density)
+    torsional_friction: float = _checked(0.0, _NON_NEGATIVE)  # [m] torsional friction coefficient; > 0: MuJoCo condim 4 contacts
+    pregrasp_distance: float = _checked(0.0, _NON_NEGATIVE)  # [m] start opened: contacting links backed off this far (0: start at the grasp)
+    pregrasp_steps: int = _checked(0, _NON_NEGATIVE_INT)  # steps of the pregrasp -> grasp target ramp, at the start of the settle phase
+    squeeze_steps: int | None = _checked(None, _POSITIVE_INT_OR_NONE)  # steps of the grasp -> squeeze ramp after it (None: settle_steps // 2, >= 1)
 
     def __post_init__(self):
-        if isinstance(self.settle_steps, bool) or int(self.settle_steps) != self.settle_steps or self.settle_steps < 0:
-            raise ValueError(f"ValidationConfig.settle_steps must be a non-negative integer, got {self.settle_steps!r}")
-        for name in ("steps", "substeps", "surface_points", "coacd_max_parts", "mujoco_iterations", "xpbd_iterations",
-                     "auto_cpu_batch_threshold", "mujoco_ls_iterations"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < 1:
-                raise ValueError(f"ValidationConfig.{name} must be a positive integer, got {v!r}")
-        for name in ("dt", "kp", "kd", "density", "effort_limit", "contact_time_constant", "hand_density",
-                     "sample_spacing", "max_displacement", "max_rotation_deg", "touch_distance", "mujoco_impratio"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"ValidationConfig.{name} must be positive, got {v!r}")
-        for name in ("gravity", "armature", "friction", "contact_gap", "squeeze_depth", "contact_threshold",
-                     "max_penetration"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ValidationConfig.{name} must be non-negative, got {v!r}")
+        for f in dataclasses.fields(self):  # each field's own range, declared with it (_checked)
+            allowed = f.metadata.get("allowed")
+            if allowed is not None:
+                allowed.check(f"ValidationConfig.{f.name}", getattr(self, f.name))
         if not isinstance(self.solver, ValidationSolver):
             object.__setattr__(self, "solver", ValidationSolver(self.solver))
         if not isinstance(self.protocol, ValidationProtocol):
             object.__setattr__(self, "protocol", ValidationProtocol(self.protocol))
-        if self.object_mass is not None and not (math.isfinite(self.object_mass) and self.object_mass > 0):
-            raise ValueError(f"ValidationConfig.object_mass must be positive or None, got {self.object_mass!r}")
-        for name in ("torsional_friction", "pregrasp_distance"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ValidationConfig.{name} must be non-negative, got {v!r}")
-        if isinstance(self.pregrasp_steps, bool) or int(self.pregrasp_steps) != self.pregrasp_steps \
-                or self.pregrasp_steps < 0:
-            raise ValueError(f"ValidationConfig.pregrasp_steps must be a non-negative integer, got {self.pregrasp_steps!r}")
-        if self.squeeze_steps is not None and (isinstance(self.squeeze_steps, bool)
-                                               or int(self.squeeze_steps) != self.squeeze_steps
-                                               or self.squeeze_steps < 1):
-            raise ValueError(f"ValidationConfig.squeeze_steps must be a positive integer or None, "
-                             f"got {self.squeeze_steps!r}")
         if self.pregrasp_steps + (self.squeeze_steps or 0) > self.settle_steps:
             raise ValueError("ValidationConfig: pregrasp_steps + squeeze_steps must fit in settle_steps, got "
                              f"{self.pregrasp_steps} + {self.squeeze_steps} > {self.settle_steps}")
         if self.pregrasp_distance > 0 and self.pregrasp_steps == 0:
             raise ValueError("ValidationConfig.pregrasp_distance > 0 needs pregrasp_steps > 0 (the hand must close)")
-        if self.worlds_per_batch is not None and (int(self.worlds_per_batch) != self.worlds_per_batch
-                                                  or self.worlds_per_batch < 1):
-            raise ValueError(f"ValidationConfig.worlds_per_batch must be a positive integer or None, "
-                             f"got {self.worlds_per_batch!r}")
         if self.mujoco_cone not in ("elliptic", "pyramidal"):
             raise ValueError(f"ValidationConfig.mujoco_cone must be 'elliptic' or 'pyramidal', got {self.mujoco_cone!r}")
 
