@@ -50,8 +50,7 @@ def child(path: str) -> None:
                         progress=False)
     marks["synthesize"] = _peak_mib()
     out = os.path.join(os.path.dirname(path), "grasps.usda")
-    write_grasp_stage(out, result.grasps, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
-                      object_scale=obj.scale, object_source=obj.source)
+    write_grasp_stage(out, result.grasps, hand=hand, obj=obj)
     marks["write"] = _peak_mib()
     print(json.dumps({"faces": int(len(obj.faces)), "marks": marks, "seconds": time.perf_counter() - t0}))
 

@@ -4,6 +4,10 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --device cpu --objects mug,bottle --num 64 --steps 3000
     python benchmarks/synthesis_quality.py --objects thin --num 16 --steps 1000     # the thin and flat shapes
     python benchmarks/synthesis_quality.py --objects builtin --validate              # + the three protocols
+    python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
+
+The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--distinct-contacts``) set
+the matching fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default.
 
 With ``--validate`` the grasps that pass the filter are validated under the three protocols of
 ``dgn-warp validate --protocol`` and printed side by side, as % of the kept grasps: ``dgn`` (DexGraspNet's
@@ -89,6 +93,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--validate", action="store_true", help="validate the kept grasps under the three protocols")
+    ap.add_argument("--fc-torque-radius", action="store_true",
+                    help="E_fc's torque divided by the object radius (ForceClosure.torque_radius)")
+    ap.add_argument("--pen-point-area", type=float, default=None, metavar="M2",
+                    help="E_pen's object points as an area integral, this area per point (Penetration.point_area); "
+                         "5.17e-5 is the built-in mug's")
+    ap.add_argument("--fc-force-ratio", type=float, default=None, metavar="R",
+                    help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
+    ap.add_argument("--distinct-contacts", action="store_true",
+                    help="contacts drawn without replacement (AnnealingConfig.distinct_contacts)")
     a = ap.parse_args()
 
     import numpy as np
@@ -101,9 +114,17 @@ def main() -> None:
     from dgn_warp.metrics import failure_breakdown
     from dgn_warp.pipeline.synthesizer import synthesize
 
+    import dataclasses
+
+    from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
+
+    options = {ForceClosure: {"torque_radius": a.fc_torque_radius, "force_ratio": a.fc_force_ratio},
+               Penetration: {"point_area": a.pen_point_area}}
+    energy_terms = tuple(dataclasses.replace(t, **options.get(type(t), {})) for t in DEFAULT_TERMS)
     names = [n for item in a.objects.split(",") for n in GROUPS.get(item, (item,))]
     hand = load_hand("shadow", visuals=False)
-    print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
+    print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}   "
+          f"distinct contacts: {a.distinct_contacts}   terms: {energy_terms}")
     head = (f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
             f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
     if a.validate:
@@ -113,7 +134,9 @@ def main() -> None:
         for name in names:
             obj = load(name, folder)
             size = " x ".join(f"{100 * d:.1f}" for d in np.ptp(obj.vertices, axis=0))
-            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps))
+            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed,
+                                  annealing=AnnealingConfig(steps=a.steps, distinct_contacts=a.distinct_contacts),
+                                  terms=energy_terms)
             t = time.perf_counter()
             result = synthesize(hand, obj, cfg, device=a.device, progress=False)
             dt = time.perf_counter() - t

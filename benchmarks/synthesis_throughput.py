@@ -59,7 +59,7 @@ def main() -> None:
     print(f"kernel load/compile: {time.perf_counter() - t:.1f} s", flush=True)
     hand = load_hand("shadow", visuals=False)
     obj = load_object(a.object)
-    obj_arrays = ObjectArrays(obj.vertices, obj.faces, sample_surface_points(obj, 2000), device)
+    obj_arrays = ObjectArrays.upload(obj, sample_surface_points(obj, 2000), device)
     hand_arrays = HandArrays.upload(hand, device)
     name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
     print(f"device: {name}   object: {a.object}   warm-up steps: {a.warmup}   timed steps: {a.steps}")
@@ -70,7 +70,7 @@ def main() -> None:
         energy = GraspEnergy(hand_arrays, obj_arrays, n)
         opt = Annealer(energy, AnnealingConfig(steps=6000))
         keys = GraspKeys.of(0, np.arange(n))
-        opt.reset(initial_poses(hand, PalmAnchors.build(obj.vertices, obj.faces, n, seed=0), keys),
+        opt.reset(initial_poses(hand, PalmAnchors.build(obj, n, seed=0), keys),
                   keys.integers(Stream.INITIAL_CONTACTS, 4, len(hand.contact_link)), keys)
         t = time.perf_counter()
         opt.step()  # on CUDA: graph capture

@@ -43,13 +43,11 @@ def main() -> None:
 
     device = wp.get_device(a.device)
     if a.stage:
-        from dgn_warp.objects import object_from_arrays
         from dgn_warp.stages import read_grasp_stage
 
-        grasps, info = read_grasp_stage(a.stage)
+        stage = read_grasp_stage(a.stage)
+        grasps, obj = stage.grasps, stage.obj
         hand = load_hand(grasps.hand, visuals=False)
-        obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
-                                 source=info["object_source"])
     else:
         from dgn_warp.annealing import AnnealingConfig
         from dgn_warp.config import SynthesisConfig

@@ -9,9 +9,9 @@ The public API (each name has this one import path)::
     result = synth.run()                                  # SynthesisResult: .grasps (a GraspSet), .timings [s]
     validator = dgn.Validator(hand, obj, dgn.ValidationConfig(), device="cpu")  # object arrays, Newton models
     checked = validator.validate(result.grasps, mask=result.grasps.passed_filter)  # ValidationResult, Q1 too
-    dgn.write_grasp_stage("grasps.usda", checked.grasps, hand=hand, object_vertices=obj.vertices,
-                          object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
-    grasps, object_info = dgn.read_grasp_stage("grasps.usda")
+    dgn.write_grasp_stage("grasps.usda", checked.grasps, hand=hand, obj=obj,
+                          validation_protocol=checked.protocol.value)
+    stage = dgn.read_grasp_stage("grasps.usda")          # GraspStage: .grasps, .obj (ObjectAsset), .validation_protocol
 
 ``dgn.synthesize(hand, obj, config)`` and ``dgn.validate_grasps(hand, obj, grasps)`` are the one-shot forms.
 
@@ -61,6 +61,7 @@ _EXPORTS = {
     "export_dexgraspnet": "dgn_warp.dataset.export",
     "write_grasp_stage": "dgn_warp.stages",
     "read_grasp_stage": "dgn_warp.stages",
+    "GraspStage": "dgn_warp.stages",
     "check_grasp_stage": "dgn_warp.stages",
 }
 

@@ -41,6 +41,10 @@ class AnnealingConfig:
     resample_probability_end: float | None = 0.2
     project_joint_limits: bool = True  # clamp proposed joint angles to their limits (the reference does not)
     n_contact: int = 4
+    # draw a grasp's contacts without replacement, so they stay distinct candidates. Off by default, as the
+    # reference: with replacement most grasps on a thin plate end with a repeated contact (a 2-point pinch that
+    # E_fc counts twice), but without it far fewer reach the filter (benchmarks/RESULTS.md)
+    distinct_contacts: bool = False
 
     def intervals(self) -> tuple[int, int]:
         s = self.step_interval or max(1, round(50 * self.steps / 6000))
@@ -108,8 +112,9 @@ class Annealer:
                           c.project_joint_limits, self.pose, self.grad, self.step_counter],
                   outputs=[self.ema, self.pose_prop])
         p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
-        wp.launch(annealing_kernels.resample_contacts, dim=(n, c.n_contact), device=dev,
-                  inputs=[c.resample_probability, p_end, c.steps, e.hand.cand_link.shape[0], self.contacts,
+        wp.launch(annealing_kernels.resample_contacts, dim=n, device=dev,
+                  inputs=[c.resample_probability, p_end, c.steps, e.hand.cand_link.shape[0], c.distinct_contacts,
+                          self.contacts,
                           self.step_counter, self.resample_seed], outputs=[self.contacts_prop])
         self._evaluate_proposal()
         wp.launch(annealing_kernels.metropolis_accept, dim=n, device=dev,

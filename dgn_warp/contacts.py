@@ -16,6 +16,7 @@ import numpy as np
 
 from dgn_warp.hands import GeomType
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix, wxyz_to_matrix
+from dgn_warp.hands.primitives import primitive_sdf
 from dgn_warp.metrics import q1_epsilon
 from dgn_warp.sampling import primitive_area, primitive_points
 
@@ -63,26 +64,7 @@ def _link_sdf(hand, links: np.ndarray, points: np.ndarray, R: np.ndarray, p: np.
         rows = np.flatnonzero(links == hand.geom_link[g])
         Rg = quat_to_matrix(hand.geom_quat[g])
         q = (local[rows] - hand.geom_pos[g]) @ Rg  # into the geom frame
-        t, size = int(hand.geom_type[g]), hand.geom_size[g]
-        if t == GeomType.BOX:
-            half = np.asarray(size, dtype=np.float64)
-            s = np.clip(q, -half, half)
-            excess = np.abs(q) - half
-            d = np.linalg.norm(np.maximum(excess, 0), axis=1) + np.minimum(excess.max(axis=1), 0)
-            inside = d < 0
-            if inside.any():  # a point inside goes to the nearest face
-                k = np.flatnonzero(inside)
-                ax = np.argmax(excess[k], axis=1)
-                s[k, ax] = np.copysign(half[ax], q[k, ax])
-        else:
-            h = size[1] if t == GeomType.CAPSULE else 0.0
-            axis_pt = np.zeros_like(q)
-            axis_pt[:, 2] = np.clip(q[:, 2], -h, h)
-            v = q - axis_pt
-            nv = np.linalg.norm(v, axis=1)
-            d = nv - size[0]
-            v = np.where(nv[:, None] > 1e-12, v / np.maximum(nv, 1e-12)[:, None], np.array([1.0, 0.0, 0.0]))
-            s = axis_pt + size[0] * v
+        d, s, _ = primitive_sdf(int(hand.geom_type[g]), hand.geom_size[g], q)
         better = d < sdf[rows]
         sdf[rows[better]] = d[better]
         out[rows[better]] = s[better] @ Rg.T + hand.geom_pos[g]
@@ -101,12 +83,13 @@ def _link_bounds(hand, local: np.ndarray, link_of: np.ndarray) -> tuple[np.ndarr
     return centre, radius
 
 
-def grasp_contacts(hand, grasps, object_mesh, *, threshold: float = 0.001, samples_per_link: int = 200
+def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_link: int = 200
                    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Per grasp: contact points (K, 3) [m], inward unit normals (K, 3) and link ids (K,) int32.
 
-    ``object_mesh`` is a trimesh.Trimesh in the object frame (watertight, for trimesh's inside test);
-    ``threshold`` [m] is how far outside the surface a link may be and still be in contact.
+    ``obj`` is the :class:`~dgn_warp.objects.ObjectAsset` the grasps are on (object frame = grasp world frame;
+    watertight, for trimesh's inside test); ``threshold`` [m] is how far outside the surface a link may be and
+    still be in contact.
 
     Each link's candidate point is the best of (largest signed distance to the object, positive inside):
     its surface samples; the point of its primitives nearest to the object's vertices (the samples are about a
@@ -118,6 +101,7 @@ def grasp_contacts(hand, grasps, object_mesh, *, threshold: float = 0.001, sampl
 
     local, link_of = link_surface_samples(hand, samples_per_link)
     b_centre, b_radius = _link_bounds(hand, local, link_of)
+    object_mesh = obj.trimesh
     pq = ProximityQuery(object_mesh)
     verts = np.asarray(object_mesh.vertices, dtype=np.float64)
     lo, hi = verts.min(axis=0), verts.max(axis=0)
@@ -179,15 +163,15 @@ def grasp_contacts(hand, grasps, object_mesh, *, threshold: float = 0.001, sampl
     return out
 
 
-def grasp_q1(hand, grasps, object_mesh, *, mu: float = 1.0, threshold: float = 0.001,
+def grasp_q1(hand, grasps, obj, *, mu: float = 1.0, threshold: float = 0.001,
              torque_length: float | None = None, samples_per_link: int = 200) -> np.ndarray:
-    """Q1 (N,) float32 of every grasp from its :func:`grasp_contacts`.
+    """Q1 (N,) float32 of every grasp of ``grasps`` on ``obj`` (an ObjectAsset) from its :func:`grasp_contacts`.
 
     Torques are normalized by ``torque_length`` [m], default the object's radius (largest vertex distance from the
     object-frame origin), so that Q1 values of different grasps of one object are comparable.
     """
     if torque_length is None:
-        torque_length = float(np.max(np.linalg.norm(np.asarray(object_mesh.vertices), axis=1)))
-    contacts = grasp_contacts(hand, grasps, object_mesh, threshold=threshold, samples_per_link=samples_per_link)
+        torque_length = float(np.max(np.linalg.norm(np.asarray(obj.vertices), axis=1)))
+    contacts = grasp_contacts(hand, grasps, obj, threshold=threshold, samples_per_link=samples_per_link)
     return np.array([q1_epsilon(p, n, mu=mu, torque_length=torque_length) for p, n, _ in contacts],
                     dtype=np.float32)

@@ -46,22 +46,66 @@ class EnergyTerm:
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ForceClosure(EnergyTerm):
-    """E_fc = ||sum_i n_i||^2 + ||sum_i x_i x n_i||^2 over the sampled contacts (unit normal forces): 0 is a
-    perfect force closure, 16 the worst for 4 contacts. Filter: measured on the mug and bottle, grasps above 0.1
-    pass strict validation about half as often as those below 0.02."""
+    """E_fc = ||sum_i w_i n_i||^2 + ||sum_i w_i x_i x n_i||^2 / r^2 over the sampled contacts, x_i in the object
+    frame [m], n_i the object's unit normals: 0 is a perfect force closure. Filter: measured on the mug and
+    bottle, grasps above 0.1 pass strict validation about half as often as those below 0.02.
+
+    ``force_ratio``: None gives every contact the unit force, w_i = 1, as the reference (DexGraspNet); a value R
+    lets each contact push with any magnitude in [1, R] and takes the magnitudes that minimize E_fc (a few
+    projected-gradient steps per evaluation, ``kernels.contact_forces``; the gradient holds them fixed, which is
+    exact at the minimum). Unit forces cancel only where the contacts split evenly between opposing faces, so on
+    a thin plate the natural grasp (the thumb above, two or three fingers below) scores 4 or more, and the optimizer
+    settles instead for the same candidate drawn twice on each side: a 2-point pinch that scores 0 and falls out in
+    simulation (benchmarks/RESULTS.md). With R = 3 that thumb-against-three-fingers grasp scores 0.
+
+    ``torque_radius``: r is the object's radius (``ObjectArrays.radius``), so the torque part is dimensionless and
+    weighs the same on every object size; False: r = 1 m, as the reference (which sums x_i x n_i in metres and so,
+    on a 10 cm object, weighs torques ~100x less than forces)."""
 
     name: ClassVar[str] = "E_fc"
     unit: ClassVar[str] = "1"
     weight: float = 1.0
     filter_max: float | None = 0.2
+    torque_radius: bool = False
+    force_ratio: float | None = None
+    force_iterations: int = 32  # projected-gradient steps of the force magnitudes (with force_ratio)
+
+    def __post_init__(self):
+        if self.force_ratio is not None and not (self.force_ratio >= 1.0):
+            raise ValueError(f"ForceClosure.force_ratio must be >= 1 or None, got {self.force_ratio}")
+        if not self.force_iterations >= 1:
+            raise ValueError(f"ForceClosure.force_iterations must be >= 1, got {self.force_iterations}")
+
+    def buffers(self, energy) -> dict:
+        import warp as wp
+
+        if self.force_ratio is None:
+            return {}
+        n, c, dev = energy.n_grasp, energy.n_contact, energy.device
+        return {"magnitude": wp.zeros((n, c), dtype=float, device=dev),  # [1] best force magnitudes
+                "force_sum": wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=True),  # sum w_i n_i
+                "torque_sum": wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=True)}  # [m] sum w_i x_i x n_i
 
     def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
         import warp as wp
 
+        from dgn_warp.kernels import contact_forces
         from dgn_warp.kernels import energy as energy_kernels
 
-        wp.launch(energy_kernels.force_closure, dim=energy.n_grasp, device=energy.device,
-                  inputs=[energy.force_sum, energy.torque_sum], outputs=[value])
+        e, dev = energy, energy.device
+        torque_scale = 1.0 / e.obj.radius if self.torque_radius else 1.0
+        force_sum, torque_sum = e.force_sum, e.torque_sum
+        if self.force_ratio is not None:
+            magnitude, force_sum, torque_sum = buffers["magnitude"], buffers["force_sum"], buffers["torque_sum"]
+            force_sum.zero_()
+            torque_sum.zero_()
+            wp.launch(contact_forces.best_force_magnitudes, dim=e.n_grasp, device=dev,
+                      inputs=[torque_scale, float(self.force_ratio), int(self.force_iterations), e.contact_pos,
+                              e.contact_normal], outputs=[magnitude], record_tape=False)
+            wp.launch(energy_kernels.weighted_wrench_sums, dim=(e.n_grasp, e.n_contact), device=dev,
+                      inputs=[magnitude, e.contact_pos, e.contact_normal], outputs=[force_sum, torque_sum])
+        wp.launch(energy_kernels.force_closure, dim=e.n_grasp, device=dev,
+                  inputs=[torque_scale, force_sum, torque_sum], outputs=[value])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -90,12 +134,24 @@ class Penetration(EnergyTerm):
 
     ``fused``: value and gradient in one pass, the gradient applied by a function recorded on the tape (no replay
     of the point loops or mesh queries); False runs the plain kernels and lets the tape differentiate them (the
-    two agree, tests/test_energy.py)."""
+    two agree, tests/test_energy.py).
+
+    ``point_area`` [m^2] makes the object-points part an area integral: each point's depth counts
+    (object area / points) / point_area, so a given penetration costs the same on every object size. None: the
+    reference's plain sum of a fixed number of points, under which the same penetration costs more the smaller
+    the object's surface (2000 points: 43x more on a 5 mm rod than on the mug, benchmarks/RESULTS.md)."""
 
     name: ClassVar[str] = "E_pen"
     unit: ClassVar[str] = "m"
     weight: float = 100.0
     fused: bool = True
+    point_area: float | None = None
+
+    def point_weight(self, obj) -> float:
+        """[1] What one object point's depth counts in E_pen on ``obj`` (ObjectArrays)."""
+        if self.point_area is None:
+            return 1.0
+        return obj.area / obj.surface_points.shape[0] / self.point_area
 
     def buffers(self, energy) -> dict:
         import warp as wp
@@ -117,15 +173,18 @@ class Penetration(EnergyTerm):
         n, G, S, dev = e.n_grasp, e.num_geoms, e.num_spheres, e.device
         if not self.fused:
             wp.launch(energy_kernels.reverse_penetration, dim=(n, obj.surface_points.shape[0]), device=dev,
-                      inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, e.geom_rot, e.geom_pos],
+                      inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, self.point_weight(obj),
+                              e.geom_rot, e.geom_pos],
                       outputs=[value])
             wp.launch(energy_kernels.sphere_penetration, dim=(n, S), device=dev,
-                      inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell, e.bury_reach, obj.winding,
+                      inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell,
+                              e.bury_reach, obj.winding,
                               e.sphere_pos], outputs=[value])
             return
         d_rot, d_pos, sphere_d_pos = buffers["d_rot"], buffers["d_pos"], buffers["sphere_d_pos"]
         wp.launch(penetration_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
-                  inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, e.geom_rot, e.geom_pos],
+                  inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, self.point_weight(obj),
+                          e.geom_rot, e.geom_pos],
                   outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
             def reverse_backward():
@@ -134,7 +193,8 @@ class Penetration(EnergyTerm):
 
             tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
         wp.launch(penetration_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
-                  inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell, e.bury_reach, obj.winding,
+                  inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell,
+                          e.bury_reach, obj.winding,
                           e.sphere_pos], outputs=[value, sphere_d_pos], record_tape=False)
         if tape is not None:
             def sphere_backward():

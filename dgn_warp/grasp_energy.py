@@ -23,8 +23,8 @@ class GraspEnergy:
     """Buffers and launches for the energy of ``n_grasp`` poses with ``n_contact`` sampled contacts each.
 
     Shared by every term (shapes per batch): link frames (n_grasp, L), primitive frames (n_grasp, G), sphere
-    centres (n_grasp, S) [m], contact positions and signed distances (n_grasp, n_contact) [m], and the sums of the
-    contacts' unit normals and torques (n_grasp,). ``values[name]`` is each term's (n_grasp,) value and ``energy``
+    centres (n_grasp, S) [m], contact positions and signed distances (n_grasp, n_contact) [m] and the object's unit
+    normals there, and the sums of the contacts' unit normals and torques (n_grasp,). ``values[name]`` is each term's (n_grasp,) value and ``energy``
     their weighted sum.
     """
 
@@ -48,6 +48,7 @@ class GraspEnergy:
         self.sphere_pos = z((n_grasp, S), wp.vec3)
         self.contact_pos = z((n_grasp, n_contact), wp.vec3)
         self.contact_dist = z((n_grasp, n_contact))
+        self.contact_normal = z((n_grasp, n_contact), wp.vec3)
         self.force_sum = z(n_grasp, wp.vec3)
         self.torque_sum = z(n_grasp, wp.vec3)
         self.max_dist = 10.0 * obj.radius + 1.0  # [m] far enough that every query finds the closest point
@@ -85,7 +86,7 @@ class GraspEnergy:
         wp.launch(energy_kernels.contact_points, dim=(n, self.n_contact), device=dev,
                   inputs=[self.obj.mesh.id, h.cand_link, h.cand_point, self.max_dist, self.obj.winding,
                           self.link_rot, self.link_pos, contact_idx],
-                  outputs=[self.contact_pos, self.contact_dist, self.force_sum, self.torque_sum])
+                  outputs=[self.contact_pos, self.contact_dist, self.contact_normal, self.force_sum, self.torque_sum])
         for t in self.terms:
             t.launch(self, self.values[t.name], self.term_buffers[t.name], pose, contact_idx, tape)
         for t in self.terms:  # in the terms' order: it fixes the float rounding of the sum
@@ -105,6 +106,7 @@ class GraspEnergy:
                   inputs=[h.geom_type, h.geom_size, self.obj.surface_points, self.geom_rot, self.geom_pos],
                   outputs=[depth])
         wp.launch(penetration.sphere_depth, dim=(n, self.num_spheres), device=dev,
-                  inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.sign_grid, self.obj.grid_origin, self.obj.grid_cell, self.bury_reach,
+                  inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.sign_grid, self.obj.grid_origin,
+                          self.obj.grid_cell, self.bury_reach,
                           self.obj.winding, self.sphere_pos], outputs=[depth])
         return depth.numpy()

@@ -129,15 +129,15 @@ class PalmAnchors:
     hull_samples: int  # the period of the anchor sequence
 
     @classmethod
-    def build(cls, object_vertices: np.ndarray, object_faces: np.ndarray, count: int, *, seed: int,
-              config: InitConfig = InitConfig()) -> "PalmAnchors":
-        """Anchors for grasps 0..count-1; ``seed`` seeds the hull sampling and the farthest-point start."""
+    def build(cls, obj, count: int, *, seed: int, config: InitConfig = InitConfig()) -> "PalmAnchors":
+        """Anchors for grasps 0..count-1 on ``obj`` (an ObjectAsset; only its ``vertices`` (V, 3) [m] are read, so
+        any mesh with them will do); ``seed`` seeds the hull sampling and the farthest-point start."""
         import trimesh
 
         from dgn_warp.convex_parts import convex_hull_mesh
 
         rng = np.random.default_rng(seed)
-        hull = convex_hull_mesh(object_vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
+        hull = convex_hull_mesh(obj.vertices)  # trimesh's hull without its clean-up: ~0.5 GB less on 1M faces
         r, m = float(config.hull_inflation), int(config.hull_samples)
         area = float(hull.area)
         hv = np.asarray(hull.vertices, dtype=np.float64)

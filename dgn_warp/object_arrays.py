@@ -6,6 +6,8 @@ through this one type, so the mesh is built and its sign test chosen in one plac
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import warp as wp
 
@@ -38,8 +40,9 @@ class ObjectArrays:
         self.indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
         self.mesh = wp.Mesh(points=self.points, indices=self.indices, support_winding_number=True)
         self.surface_points = wp.array(np.asarray(surface_points, np.float32), dtype=wp.vec3, device=device)
-        self.radius = float(np.linalg.norm(vertices, axis=1).max())  # [m]
-        lo, hi = np.asarray(vertices, np.float64).min(axis=0), np.asarray(vertices, np.float64).max(axis=0)
+        self._vertices, self._faces = np.asarray(vertices, np.float64), np.asarray(faces)  # no copies of an asset's
+        self.radius = float(np.linalg.norm(self._vertices, axis=1).max())  # [m]
+        lo, hi = self._vertices.min(axis=0), self._vertices.max(axis=0)
         self.grid_cell = float(max(np.max(hi - lo), 1e-6) / grid_cells)  # [m]
         dims = tuple(int(d) for d in np.maximum(np.ceil((hi - lo) / self.grid_cell), 1))
         # centre the grid on the box: it covers the bounding box with at most one cell to spare per axis
@@ -48,6 +51,13 @@ class ObjectArrays:
         wp.launch(object_sdf_grid, dim=dims, device=device,
                   inputs=[self.mesh.id, self.grid_origin, self.grid_cell, 10.0 * self.radius + 1.0],
                   outputs=[self.sign_grid])
+
+    @functools.cached_property
+    def area(self) -> float:
+        """[m^2] the mesh's surface area; computed on first use (only ``Penetration.point_area`` needs it), since
+        its (F, 3, 3) triangle array is the size of the mesh."""
+        tri = self._vertices[self._faces]
+        return float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
 
     @classmethod
     def upload(cls, obj, surface_points: np.ndarray, device=None) -> "ObjectArrays":

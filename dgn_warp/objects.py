@@ -109,12 +109,16 @@ def load_object(source: str, *, scale: float = 0.1, make_watertight: bool = True
     )
 
 
-def object_from_arrays(vertices: np.ndarray, faces: np.ndarray, *, scale: float, source: str) -> ObjectAsset:
-    """An ObjectAsset for a mesh that is already normalized and scaled, e.g. the object read back from a stage."""
+def object_from_arrays(vertices: np.ndarray, faces: np.ndarray, *, scale: float, source: str,
+                       what: str | None = None) -> ObjectAsset:
+    """An ObjectAsset for a mesh that is already normalized and scaled, e.g. the object read back from a stage.
+
+    vertices: (V, 3) [m] in the object frame; faces: (F, 3) triangles; scale [m]: the radius it was normalized to;
+    source: where the mesh came from. ``what`` names the input in errors (default ``source``)."""
     vertices = np.array(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int32)
     if len(faces) == 0 or not np.all(np.isfinite(vertices)):
-        raise InputError(source, "object mesh is empty or has non-finite vertices")
+        raise InputError(what or source, "object mesh is empty or has non-finite vertices")
     watertight = is_watertight(vertices, faces)
     vertices.setflags(write=False)
     faces.setflags(write=False)

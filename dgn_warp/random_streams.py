@@ -100,6 +100,13 @@ class GraspKeys:
         """(n, count) int64 in [0, high). The bias of taking 64 bits modulo ``high`` is below high / 2^64."""
         return (self.bits(stream, count) % np.uint64(high)).astype(np.int64)
 
+    def distinct_integers(self, stream: Stream, count: int, high: int) -> np.ndarray:
+        """(n, count) int64 in [0, high), distinct within each row: the first ``count`` of a random permutation
+        (the order of ``high`` uniforms of the stream). ``count`` must not exceed ``high``."""
+        if count > high:
+            raise ValueError(f"cannot draw {count} distinct integers below {high}")
+        return np.argsort(self.uniform(stream, high), axis=1, kind="stable")[:, :count].astype(np.int64)
+
     def kernel_seed(self, stream: Stream) -> np.ndarray:
         """(n,) int32 seeds for ``wp.rand_init(seed, offset)`` inside kernels, one per grasp and stream."""
         return (self._stream_keys(stream) >> np.uint64(32)).astype(np.uint32).view(np.int32)

@@ -225,19 +225,20 @@ def posed_hand_mesh(hand, grasps, i: int, _local=None) -> tuple[np.ndarray, np.n
     return np.einsum("vij,vj->vi", R[v_link], v_local) + p[v_link], faces
 
 
-def render_grasp(hand, grasps, i: int, object_vertices, object_faces, *, tile: int = 256,
-                 camera: Camera = Camera(), _local=None) -> tuple[np.ndarray, np.ndarray]:
-    """One tile: image (tile, tile, 3) uint8 and mesh ids (0 object, 1 hand, -1 background) of grasp i."""
+def render_grasp(hand, grasps, i: int, obj, *, tile: int = 256, camera: Camera = Camera(),
+                 _local=None) -> tuple[np.ndarray, np.ndarray]:
+    """One tile: image (tile, tile, 3) uint8 and mesh ids (0 object, 1 hand, -1 background) of grasp i on ``obj``
+    (an ObjectAsset, object frame = grasp world frame)."""
     hv, hf = posed_hand_mesh(hand, grasps, i, _local)
-    return render_meshes([(object_vertices, object_faces, OBJECT_RGB), (hv, hf, HAND_RGB)], width=tile,
+    return render_meshes([(obj.vertices, obj.faces, OBJECT_RGB), (hv, hf, HAND_RGB)], width=tile,
                          height=tile, camera=camera)
 
 
-def render_contact_sheet(path: str, hand, grasps, object_vertices, object_faces, *, indices=None, cols: int = 4,
-                         tile: int = 256, title: str | None = None, camera: Camera = Camera()) -> str:
-    """Render grasps ``indices`` (default: the first 12) as a grid of ``cols`` tiles and save a PNG at ``path``.
+def render_contact_sheet(path: str, hand, grasps, obj, *, indices=None, cols: int = 4, tile: int = 256,
+                         title: str | None = None, camera: Camera = Camera()) -> str:
+    """Render grasps ``indices`` (default: the first 12) on ``obj`` (an ObjectAsset, object frame = grasp world
+    frame) as a grid of ``cols`` tiles and save a PNG at ``path``.
 
-    ``object_vertices`` (V, 3) [m] and ``object_faces`` (F, 3) are the object mesh in the object (world) frame.
     Returns the absolute path written; the file appears atomically.
     """
     from PIL import Image, ImageDraw
@@ -253,10 +254,8 @@ def render_contact_sheet(path: str, hand, grasps, object_vertices, object_faces,
         draw.rectangle([0, 0, sheet.width, head - 1], fill=BACKGROUND_RGB)
         draw.text((8, 8), str(title), fill=(0, 0, 0))
     local = hand_mesh_local(hand)  # shared by all tiles
-    ov = np.asarray(object_vertices, dtype=np.float64)
-    of = np.asarray(object_faces, dtype=np.int64)
     for t, i in enumerate(idx):
-        img, _ = render_grasp(hand, grasps, int(i), ov, of, tile=tile, camera=camera, _local=local)
+        img, _ = render_grasp(hand, grasps, int(i), obj, tile=tile, camera=camera, _local=local)
         x, y = (t % cols) * (tile + gap), head + (t // cols) * (tile + gap)
         sheet.paste(Image.fromarray(img), (x, y))
         draw.text((x + 6, y + 4), f"#{int(i)}", fill=(0, 0, 0))

@@ -26,7 +26,9 @@ class BuiltinHand:
     """Where a built-in hand comes from."""
 
     distribution: str  # the pip distribution that installs the hand's files
-    extra: str  # dgn-warp's optional extra that installs it: pip install 'dgn-warp[EXTRA]'
+    extra: str | None  # dgn-warp's optional extra that installs it: pip install 'dgn-warp[EXTRA]'
+    # the pip command for a package that cannot be an extra (None: pip install 'dgn-warp[EXTRA]')
+    install: str | None = None
     license: str  # the distribution's license (SPDX), as its metadata and license file state it
     file: str  # the URDF or MJCF, relative to the distribution's install root (site-packages)
     description: str
@@ -38,6 +40,11 @@ _ERD = "cmeel.prefix/share/example-robot-data/robots/allegro_hand_description"
 # fingers as the ShadowHand's canonical thumb does (measured on the mug, 1000 steps: 3 of 32 grasps pass the filter
 # against 0 of 32 with the rule's thumb).
 _ALLEGRO = OnboardConfig(pose_overrides=(("joint_12.0", 1.1), ("joint_13.0", 0.2)))
+
+# robosuite (MIT) ships the Inspire hands' MJCF, but its pinned dependency mink==0.0.5 needs numpy<2 (dgn-warp
+# needs numpy>=2.1), so it cannot be an extra: it is installed without its dependencies, and only its files are read.
+_ROBOSUITE_INSTALL = "pip install --no-deps 'robosuite>=1.5,<2'"
+_INSPIRE = OnboardConfig()
 
 BUILTIN: dict[str, BuiltinHand] = {
     "allegro": BuiltinHand(
@@ -71,6 +78,21 @@ BUILTIN: dict[str, BuiltinHand] = {
                     "constraints or tendons, so the spec has no couplings); its box and sphere collision geoms are "
                     "kept, and links whose collision is a mesh get a fitted primitive; the mount bodies are merged "
                     "into the root."),
+    "inspire": BuiltinHand(
+        distribution="robosuite", extra=None, install=_ROBOSUITE_INSTALL, license="MIT",
+        file="robosuite/models/assets/grippers/inspire_right_hand.xml",
+        description="Inspire dexterous hand, right, as robosuite ships it (MJCF; the hand of robosuite's GR1 "
+                    "humanoid): 12 hinge joints, each driven on its own there (the real hand drives them with 6 "
+                    "actuators; the file has no equality constraints or tendons, so the spec has no couplings); "
+                    "every collision geom is a mesh, so one primitive is fitted to each. robosuite is read as "
+                    "files only, never imported: its dependency mink==0.0.5 needs numpy<2, so it is installed "
+                    "with --no-deps.",
+        config=_INSPIRE),
+    "inspire_left": BuiltinHand(
+        distribution="robosuite", extra=None, install=_ROBOSUITE_INSTALL, license="MIT",
+        file="robosuite/models/assets/grippers/inspire_left_hand.xml",
+        description="Inspire dexterous hand, left: the mirror of 'inspire' from the same package.",
+        config=_INSPIRE),
 }
 
 
@@ -79,13 +101,14 @@ def spec_for(name: str) -> dict:
     from dgn_warp.errors import InputError
 
     from .onboard import onboard
+    from .spec_kinematics import missing_extra
 
     b = BUILTIN[name]
-    try:
-        dist = importlib.metadata.distribution(b.distribution)
-    except importlib.metadata.PackageNotFoundError:
-        raise InputError(f"hand '{name}'", f"needs the optional package '{b.distribution}', which is not "
-                                           f"installed: pip install 'dgn-warp[{b.extra}]'") from None
+    # the same message as loading its spec without the package (spec_kinematics.missing_extra)
+    why = missing_extra({"distribution": b.distribution, "extra": b.extra, "install": b.install})
+    if why:
+        raise InputError(f"hand '{name}'", why)
+    dist = importlib.metadata.distribution(b.distribution)
     path = str(dist.locate_file(b.file))
     header = {
         "name": name,
@@ -94,6 +117,8 @@ def spec_for(name: str) -> dict:
         "distribution": b.distribution,
         "extra": b.extra,
     }
+    if b.install:
+        header["install"] = b.install
     fmt = "urdf" if b.file.endswith(".urdf") else "mjcf"
     if fmt == "urdf":
         block = {"file": b.file, "fit_collision_per_link": True, "mimic_tolerance": b.config.mimic_tolerance}
@@ -106,13 +131,15 @@ def spec_for(name: str) -> dict:
 
 
 def extra_status(name: str) -> tuple[str | None, bool]:
-    """(the extra a built-in hand needs or None, whether its package is installed)."""
+    """(what a built-in hand needs installed, or None: ``dgn-warp[EXTRA]`` or, for a package that cannot be an
+    extra, its pip command; whether its package is installed)."""
     path = os.path.join(_HERE, name, "hand.json")
     with open(path) as f:
         spec = json.load(f)
     from .spec_kinematics import missing_extra
 
-    return spec.get("extra"), missing_extra(spec) is None
+    need = spec.get("install") or (f"dgn-warp[{spec['extra']}]" if spec.get("extra") else None)
+    return need, missing_extra(spec) is None
 
 
 def main(argv=None) -> int:

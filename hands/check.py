@@ -36,7 +36,7 @@ from . import load_hand, read_spec
 from .kinematics import link_transforms, quat_to_matrix
 from .model import GeomType, HandModel
 from .check_config import CheckConfig, CheckResult
-from .primitives import primitive_distance
+from .primitives import geometric_parents, primitive_distance
 
 __all__ = ["check_hand", "format_checks"]
 
@@ -86,18 +86,6 @@ def check_candidates(hand: HandModel, config: CheckConfig = CheckConfig()) -> Ch
 # --- self-penetration -----------------------------------------------------------------------------------------
 
 
-def geometric_parents(hand: HandModel) -> np.ndarray:
-    """(L,) the nearest ancestor of each link that carries collision geometry (-1 for none)."""
-    has = set(int(i) for i in hand.geom_link)
-    out = np.full(hand.num_links, -1)
-    for i in range(hand.num_links):
-        a = hand.link_parent[i]
-        while a >= 0 and a not in has:
-            a = hand.link_parent[a]
-        out[i] = a
-    return out
-
-
 def primitive_penetration(hand: HandModel, joints: np.ndarray, spacing: float
                           ) -> tuple[float, tuple[int, int] | None]:
     """The deepest [m] any primitive reaches into a primitive of a non-adjacent link in pose ``joints`` (J,),
@@ -105,7 +93,7 @@ def primitive_penetration(hand: HandModel, joints: np.ndarray, spacing: float
     from dgn_warp.sampling import primitive_grid
 
     R, p = link_transforms(hand, joints)
-    gpar = geometric_parents(hand)
+    gpar = geometric_parents(hand.link_parent, hand.geom_link)
     world = []
     for g in range(len(hand.geom_names)):
         local, _ = primitive_grid(GeomType(int(hand.geom_type[g])), hand.geom_size[g], spacing)

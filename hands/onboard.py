@@ -13,8 +13,9 @@ needs from the file alone:
   the same).
 - **Collision primitives fitted from meshes**: one box or capsule around each collision mesh of the file, and
   one around all the visual meshes of each link that has no collision geometry at all, in the vertices'
-  principal frame; ``fit_shape = "auto"`` takes whichever of the two has the smaller volume. They are stored in
-  the spec's ``fitted_collision`` list, each naming the meshes it was fitted to.
+  principal frame; ``fit_shape = "auto"`` takes whichever of the two has the smaller volume. One that reaches
+  into a non-adjacent link's primitive in the canonical pose is cut into parts (``fit_split.py``). They are
+  stored in the spec's ``fitted_collision`` list, each naming the meshes it was fitted to.
 - **Palm frame and normal.** The palm is the root link. Each joint's *closing* side is the side of 0 with the
   larger range (a joint whose range is symmetric about 0 within ``symmetric_tolerance`` is an abduction joint and
   has none). The palm normal is the mean motion of the finger geometry when every closing joint moves
@@ -76,6 +77,10 @@ class OnboardConfig:
     sphere_pair_margin: float = 0.002  # [m] sphere pairs closer than this in the canonical pose are not tested
     min_sphere_radius: float = 0.004  # [m] penetration spheres on boxes thinner than this are this large
     mimic_tolerance: float = 0.01  # [rad] |q_follower - ratio * q_leader| allowed for mimic couplings
+    # a fitted primitive reaching more than fit_overlap_tolerance [m] into a non-adjacent link's primitive in the
+    # canonical pose is cut into up to this many parts (1: never cut)
+    max_fit_parts: int = 6
+    fit_overlap_tolerance: float = 5e-4
     seed: int = 0
     # [rad] (joint, angle) pairs that replace the rule's canonical angle (e.g. to oppose a thumb)
     pose_overrides: tuple[tuple[str, float], ...] = ()
@@ -130,11 +135,14 @@ def _mesh_points(refs) -> tuple[np.ndarray, list[str]]:
     return (np.concatenate(pts) if pts else np.zeros((0, 3))), files
 
 
-def fit_missing_collision(kin: dict, shape: FitShape) -> list[dict]:
+def fit_missing_collision(kin: dict, shape: FitShape, canonical: np.ndarray | None = None, *,
+                          max_parts: int = 1, overlap_tolerance: float = 5e-4) -> list[dict]:
     """``fitted_collision`` entries: one primitive for each collision mesh of the file, and one for each link that
-    has no collision geometry at all but has visual meshes (fitted to all of them)."""
+    has no collision geometry at all but has visual meshes (fitted to all of them). With ``max_parts`` > 1 and
+    the ``canonical`` joint angles (J,) [rad], a fit that reaches more than ``overlap_tolerance`` [m] into a
+    non-adjacent link's primitive in that pose is cut into up to ``max_parts`` parts (``fit_split.py``)."""
     has = set(int(i) for i in kin["geom_link"])
-    out = []
+    groups_all = []
     for li, name in enumerate(kin["link_names"]):
         coll = [v for v in kin.get("mesh_collision_refs", []) if int(v["link"]) == li]
         if coll:
@@ -147,11 +155,28 @@ def fit_missing_collision(kin: dict, shape: FitShape) -> list[dict]:
             groups = []
         for refs, gname, what in groups:
             pts, files = _mesh_points(refs)
-            if len(pts) < 4:
-                continue
-            t, pos, quat, size = fit_primitive(pts, shape)
-            out.append(dict(link=name, name=gname, type=GeomType(t).name.lower(), pos=_rnd(pos), quat=_rnd(quat),
-                            size=_rnd(size), fitted_to=what + ", ".join(sorted(set(files)))))
+            if len(pts) >= 4:
+                groups_all.append((li, name, gname, what + ", ".join(sorted(set(files))), pts))
+    fits = [[fit_primitive(g[4], shape)] for g in groups_all]
+    if max_parts > 1 and canonical is not None and groups_all:
+        from .fit_split import split_overlapping_fits
+
+        R, p = link_transforms(_KinView(kin), np.asarray(canonical, dtype=np.float64))
+        file_prims = [(int(kin["geom_link"][g]), (int(kin["geom_type"][g]), np.asarray(kin["geom_pos"][g]),
+                                                  np.asarray(kin["geom_quat"][g]), np.asarray(kin["geom_size"][g])))
+                      for g in range(len(kin["geom_names"]))]
+        fits, _ = split_overlapping_fits([f[0] for f in fits], [g[4] for g in groups_all],
+                                         [g[0] for g in groups_all], file_prims, kin["link_parent"], R, p,
+                                         tolerance=overlap_tolerance, max_parts=max_parts,
+                                         fit_primitive=fit_primitive, shape=shape)
+    out = []
+    for (_, name, gname, fitted_to, _), parts in zip(groups_all, fits):
+        for k, (t, pos, quat, size) in enumerate(parts):
+            note = "" if len(parts) == 1 else (f" (part {k + 1} of {len(parts)}: one fit reached into a "
+                                               "non-adjacent link in the canonical pose)")
+            out.append(dict(link=name, name=gname if len(parts) == 1 else f"{gname}_part{k}",
+                            type=GeomType(t).name.lower(), pos=_rnd(pos), quat=_rnd(quat), size=_rnd(size),
+                            fitted_to=fitted_to + note))
     return out
 
 
@@ -301,12 +326,8 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
     spec["collapse_fixed"] = True
     kin = read_spec_kinematics(spec, spec_path)
     n_links_file = len(kin["link_names"]) + len(kin.get("merged_into", {}))
-    fitted = fit_missing_collision(kin, FitShape(config.fit_shape))
-    kin = add_fitted_collision(kin, fitted, spec_path)
     if len(kin["joint_names"]) == 0:
         raise InputError(path, "the hand has no revolute or hinge joints below its root")
-    if len(kin["geom_names"]) == 0:
-        raise InputError(path, "the hand has no collision geometry and no meshes to fit it to")
 
     lo, hi = kin["joint_lower"], kin["joint_upper"]
     q_open, sign = closing_sides(lo, hi, config.symmetric_tolerance)
@@ -322,6 +343,11 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
         canon[k] = v
     for f, l, ratio, _ in kin["couplings"]:  # followers follow their leaders
         canon[f] = np.clip(ratio * canon[l], lo[f], hi[f])
+    fitted = fit_missing_collision(kin, FitShape(config.fit_shape), canon, max_parts=config.max_fit_parts,
+                                   overlap_tolerance=config.fit_overlap_tolerance)
+    kin = add_fitted_collision(kin, fitted, spec_path)
+    if len(kin["geom_names"]) == 0:
+        raise InputError(path, "the hand has no collision geometry and no meshes to fit it to")
     normal, centre, how = palm_frame(kin, q_open, sign, config.normal_probe)
 
     names = kin["link_names"]
@@ -356,7 +382,8 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
         "derived": {
             "collapse_fixed": f"{n_links_file} links in the file, {len(names)} after merging fixed joints",
             "fitted_collision": f"{len(fitted)} {cfg['fit_shape']} primitives fitted: one to each collision "
-                                "mesh, and one to the visual meshes of each link without collision geometry",
+                                "mesh, and one to the visual meshes of each link without collision geometry, "
+                                "cut into parts where it reached into a non-adjacent link in the canonical pose",
             "closing_side": {j: ("abduction" if s == 0 else ("upper" if s > 0 else "lower"))
                              for j, s in zip(kin["joint_names"], sign)},
             "canonical_pose": "abduction joints mid-range; others open_fraction of the closing range from 0"

@@ -28,7 +28,7 @@ def missing_extra(spec: dict) -> str | None:
         importlib.metadata.distribution(dist)
     except importlib.metadata.PackageNotFoundError:
         extra = spec.get("extra")
-        how = f"pip install 'dgn-warp[{extra}]'" if extra else f"pip install {dist}"
+        how = spec.get("install") or (f"pip install 'dgn-warp[{extra}]'" if extra else f"pip install {dist}")
         return f"needs the optional package '{dist}', which is not installed: {how}"
     return None
 

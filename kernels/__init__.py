@@ -8,6 +8,7 @@ Modules:
     fk            batched forward kinematics: pose vectors -> link frames
     object_sdf    the object's signed distance and normal on a ``wp.Mesh``
     energy        the contacts and the DexGraspNet energy terms E_fc, E_dis, E_pen, E_spen, E_joints, weighted
+    contact_forces  the best contact force magnitudes of the force-closure term (ForceClosure.force_ratio)
     annealing     the optimizer step: RMSProp proposal, contact resampling, Metropolis acceptance
     penetration   depth queries (filter, validation) and the fused E_pen kernels with hand-written adjoints
     validation    per-world set-up and end-of-run measurements of the Newton validation

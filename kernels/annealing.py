@@ -42,6 +42,21 @@ def rmsprop_proposal(
     proposal_out[g, d] = x
 
 
+@wp.func
+def held_by_other(proposal: wp.array2d[int], current: wp.array2d[int], g: int, i: int, c: int) -> bool:
+    """Whether candidate ``c`` is held by a contact of grasp ``g`` other than slot ``i``: slots before ``i`` as
+    already proposed this step, slots after it as they currently are."""
+    held = bool(False)
+    for j in range(current.shape[1]):
+        if j < i:
+            if proposal[g, j] == c:
+                held = True
+        elif j > i:
+            if current[g, j] == c:
+                held = True
+    return held
+
+
 @wp.kernel
 def resample_contacts(
     # Model:
@@ -49,6 +64,7 @@ def resample_contacts(
     probability_end: float,  # ... at the last step; geometric in between
     num_steps: int,
     num_candidates: int,
+    distinct: bool,  # redraw among the candidates no other contact of the grasp holds (else among all)
     # Inputs:
     contacts_in: wp.array2d[int],  # (n_grasp, n_contact) current contact indices
     step_in: wp.array[int],  # (1,)
@@ -56,15 +72,36 @@ def resample_contacts(
     # Outputs:
     proposal_out: wp.array2d[int],  # (n_grasp, n_contact)
 ):
-    g, i = wp.tid()
-    # keyed by the grasp, not by its place in the batch: results do not depend on how grasps are batched
-    state = wp.rand_init(grasp_seed_in[g], step_in[0] * contacts_in.shape[1] + i)
-    k = contacts_in[g, i]
+    """One thread per grasp, its contacts in slot order, so that a redrawn index can avoid the grasp's others.
+
+    With ``distinct`` set, a grasp whose contacts start distinct keeps them distinct: the same candidate twice
+    makes the force-closure term see a doubled antipodal pair, which cancels trivially
+    (``AnnealingConfig.distinct_contacts``). Without it the draws equal those of one thread per contact.
+    """
+    g = wp.tid()
+    n = contacts_in.shape[1]
     frac = wp.min(float(step_in[0]) / float(wp.max(num_steps - 1, 1)), 1.0)
     p = probability * wp.pow(probability_end / probability, frac)
-    if wp.randf(state) < p:
-        k = int(wp.randi(state, 0, num_candidates))
-    proposal_out[g, i] = k
+    for i in range(n):
+        # keyed by the grasp, not by its place in the batch: results do not depend on how grasps are batched
+        state = wp.rand_init(grasp_seed_in[g], step_in[0] * n + i)
+        k = contacts_in[g, i]
+        if wp.randf(state) < p:
+            if distinct:
+                free = int(0)
+                for c in range(num_candidates):
+                    if not held_by_other(proposal_out, contacts_in, g, i, c):
+                        free += 1
+                if free > 0:
+                    r = int(wp.randi(state, 0, free))  # the r-th free candidate, in index order
+                    for c in range(num_candidates):
+                        if not held_by_other(proposal_out, contacts_in, g, i, c):
+                            if r == 0:
+                                k = c
+                            r -= 1
+            else:
+                k = int(wp.randi(state, 0, num_candidates))
+        proposal_out[g, i] = k
 
 
 @wp.kernel

@@ -9,10 +9,11 @@ The fused value-and-gradient versions of the penetration kernels, whose adjoints
 :mod:`dgn_warp.kernels.penetration`.
 
 Terms (one value per grasp, shape (n_grasp,)):
-    E_fc      ||sum_i n_i||^2 + ||sum_i x_i x n_i||^2 over the n sampled contacts (unit normal forces) [1]
+    E_fc      ||sum_i n_i||^2 + ||s sum_i x_i x n_i||^2 (s = 1 / the torque length) over the n sampled contacts
+              (unit normal forces, or the magnitudes of ForceClosure.force_ratio) [1]
     E_dis     sum_i |d(x_i)|, contact distances to the object surface [m]
-    E_pen     sum over object surface points of their depth inside hand primitives, plus the depth of hand
-              spheres inside the object (catches a palm buried deeper than any surface point) [m]
+    E_pen     sum over object surface points of their depth inside hand primitives (times a point weight), plus
+              the depth of hand spheres inside the object (catches a palm buried deeper than any surface point) [m]
     E_spen    sum over sphere pairs of max(r_a + r_b - |c_a - c_b|, 0) [m]
     E_joints  sum of joint-limit violations plus tendon-coupling violations [rad]
 """
@@ -39,6 +40,7 @@ def contact_points(
     # Outputs:
     contact_pos_out: wp.array2d[wp.vec3],  # (n_grasp, n_contact) [m]
     contact_dist_out: wp.array2d[float],  # (n_grasp, n_contact) [m] signed
+    contact_normal_out: wp.array2d[wp.vec3],  # (n_grasp, n_contact) the object's outward unit normal there
     force_sum_out: wp.array[wp.vec3],  # (n_grasp,) sum of unit normals, accumulated
     torque_sum_out: wp.array[wp.vec3],  # (n_grasp,) [m] sum of x_i x n_i, accumulated
 ):
@@ -51,8 +53,26 @@ def contact_points(
     d, n = object_sdf(mesh, x, max_dist, winding)
     contact_pos_out[g, i] = x
     contact_dist_out[g, i] = d
+    contact_normal_out[g, i] = n
     wp.atomic_add(force_sum_out, g, n)
     wp.atomic_add(torque_sum_out, g, wp.cross(x, n))
+
+
+@wp.kernel
+def weighted_wrench_sums(
+    # Inputs:
+    magnitude_in: wp.array2d[float],  # (n_grasp, n_contact) [1] force magnitudes (held fixed: not differentiated)
+    contact_pos_in: wp.array2d[wp.vec3],  # (n_grasp, n_contact) [m]
+    contact_normal_in: wp.array2d[wp.vec3],  # (n_grasp, n_contact) unit normals
+    # Outputs:
+    force_sum_out: wp.array[wp.vec3],  # (n_grasp,) sum of w_i n_i, accumulated
+    torque_sum_out: wp.array[wp.vec3],  # (n_grasp,) [m] sum of w_i x_i x n_i, accumulated
+):
+    g, i = wp.tid()
+    w = magnitude_in[g, i]
+    n = contact_normal_in[g, i]
+    wp.atomic_add(force_sum_out, g, w * n)
+    wp.atomic_add(torque_sum_out, g, w * wp.cross(contact_pos_in[g, i], n))
 
 
 @wp.kernel
@@ -68,6 +88,8 @@ def contact_distance(
 
 @wp.kernel
 def force_closure(
+    # Model:
+    torque_scale: float,  # [1/m] 1 / the torque's reference length
     # Inputs:
     force_sum_in: wp.array[wp.vec3],  # (n_grasp,)
     torque_sum_in: wp.array[wp.vec3],  # (n_grasp,) [m]
@@ -75,7 +97,7 @@ def force_closure(
     e_fc_out: wp.array[float],  # (n_grasp,)
 ):
     g = wp.tid()
-    e_fc_out[g] = wp.length_sq(force_sum_in[g]) + wp.length_sq(torque_sum_in[g])
+    e_fc_out[g] = wp.length_sq(force_sum_in[g]) + wp.length_sq(torque_scale * torque_sum_in[g])
 
 
 @wp.kernel
@@ -85,6 +107,7 @@ def reverse_penetration(
     geom_size: wp.array[wp.vec3],  # (G,) [m]
     geom_bound: wp.array[float],  # (G,) [m] bounding-sphere radius, for an early out
     object_points: wp.array[wp.vec3],  # (P,) [m] object surface samples
+    point_weight: float,  # [1] what each point's depth counts (Penetration.point_area)
     # Inputs:
     geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
     geom_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
@@ -99,7 +122,7 @@ def reverse_penetration(
             local = wp.transpose(geom_rot_in[g, i]) @ (x - c)
             d = sd_geom(geom_type[i], local, geom_size[i])
             if d < 0.0:
-                wp.atomic_add(e_pen_out, g, -d)
+                wp.atomic_add(e_pen_out, g, -d * point_weight)
 
 
 @wp.kernel

@@ -87,6 +87,7 @@ def reverse_penetration_fused(
     geom_size: wp.array[wp.vec3],  # (G,) [m]
     geom_bound: wp.array[float],  # (G,) [m]
     object_points: wp.array[wp.vec3],  # (P,) [m]
+    point_weight: float,  # [1] what each point's depth counts (Penetration.point_area)
     # Inputs:
     geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
     geom_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G) [m]
@@ -119,9 +120,9 @@ def reverse_penetration_fused(
                 dc = dc + R @ grad
                 dR = dR - wp.outer(rel, grad)
     if e > 0.0:
-        wp.atomic_add(e_pen_out, g, e)
-    d_rot_out[g, i] = dR
-    d_pos_out[g, i] = dc
+        wp.atomic_add(e_pen_out, g, e * point_weight)
+    d_rot_out[g, i] = point_weight * dR
+    d_pos_out[g, i] = point_weight * dc
 
 
 @wp.kernel

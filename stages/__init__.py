@@ -8,7 +8,7 @@ imports the other; the checker builds on the reader). ``pxr`` is imported only i
 """
 
 from .check import check_grasp_stage
-from .reader import read_grasp_stage
+from .reader import GraspStage, read_grasp_stage
 from .writer import write_grasp_stage, write_validation
 
-__all__ = ["write_grasp_stage", "read_grasp_stage", "write_validation", "check_grasp_stage"]
+__all__ = ["write_grasp_stage", "read_grasp_stage", "GraspStage", "write_validation", "check_grasp_stage"]

@@ -7,10 +7,13 @@ reports them together with the viewer and metadata checks.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from dgn_warp.errors import InputError
 from dgn_warp.grasps import GraspSet
+from dgn_warp.objects import ObjectAsset, object_from_arrays
 
 from .schema import FLAT_TYPES, GRASP_ARRAYS, OPTIONAL_ARRAYS, open_stage
 
@@ -88,7 +91,7 @@ def _grasps(prim, problems: list[str]) -> GraspSet | None:
     return GraspSet(hand=str(hand), joint_names=tuple(str(x) for x in names), terms=terms, **values)
 
 
-def _object(stage, problems: list[str]) -> dict | None:
+def _object(stage, path: str, problems: list[str]) -> ObjectAsset | None:
     from pxr import Sdf, UsdGeom
 
     prim = stage.GetPrimAtPath("/World/Object")
@@ -111,18 +114,25 @@ def _object(stage, problems: list[str]) -> dict | None:
         problems.append(f"/World/Object has {len(idx)} face indices for {len(counts)} triangles")
     elif len(idx) and (idx.min() < 0 or idx.max() >= len(verts)):
         problems.append("/World/Object face indices out of range")
-    out = {"object_vertices": verts, "object_faces": idx.astype(np.int32).reshape(-1, 3)}
-    for key, name, type_name in (("object_scale", "dgn:scale", "float"), ("object_source", "dgn:source", "string")):
+    meta = {}
+    for name, type_name in (("dgn:scale", "float"), ("dgn:source", "string")):
         attr = prim.GetAttribute(name)
         if not attr or attr.GetTypeName() != Sdf.ValueTypeNames.Find(type_name) or attr.Get() is None:
             problems.append(f"/World/Object lacks {name} ({type_name})")
         else:
-            out[key] = float(attr.Get()) if key == "object_scale" else str(attr.Get())
-    return None if len(problems) > n0 else out
+            meta[name] = attr.Get()
+    if len(problems) > n0:
+        return None
+    try:
+        return object_from_arrays(verts, idx.reshape(-1, 3), scale=float(meta["dgn:scale"]),
+                                  source=str(meta["dgn:source"]), what=path)
+    except InputError as e:
+        problems.append(f"/World/Object: {e.reason}")
+        return None
 
 
 def inspect_stage(path: str):
-    """(problems, grasps, object dict, stage) for the data part of the contract; grasps/object are None where
+    """(problems, GraspSet, ObjectAsset, stage) for the data part of the contract; grasps/object are None where
     their part is broken, stage is None if the file cannot be opened at all."""
     stage, why = open_stage(path)
     if stage is None:
@@ -134,19 +144,25 @@ def inspect_stage(path: str):
         problems.append("no /World/Grasps prim")
     else:
         grasps = _grasps(gp, problems)
-    obj = _object(stage, problems)
+    obj = _object(stage, path, problems)
     return problems, grasps, obj, stage
 
 
-def read_grasp_stage(path: str) -> tuple[GraspSet, dict]:
-    """The grasps stored at ``path`` and ``{"object_vertices" (V,3) float32 [m], "object_faces" (F,3) int32,
-    "object_scale" float, "object_source" str, "validation_protocol" str or None}``. InputError naming the file
-    for anything off-contract."""
+@dataclass(frozen=True, kw_only=True)
+class GraspStage:
+    """What a grasp stage holds, in the pipeline's own types."""
+
+    grasps: GraspSet  # every stored grasp, in stored order
+    obj: ObjectAsset  # the object mesh the grasps are on (object frame = stage world frame), as stored
+    validation_protocol: str | None  # the protocol the stored validation results come from, None if unvalidated
+
+
+def read_grasp_stage(path: str) -> GraspStage:
+    """The grasps and the object stored at ``path``. InputError naming the file for anything off-contract."""
     problems, grasps, obj, stage = inspect_stage(path)
     if problems:
         more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
         raise InputError(path, "; ".join(problems[:3]) + more)
     attr = stage.GetPrimAtPath("/World/Grasps").GetAttribute("dgn:validationProtocol")
     value = attr.Get() if attr else None
-    obj["validation_protocol"] = None if value is None else str(value)
-    return grasps, obj
+    return GraspStage(grasps=grasps, obj=obj, validation_protocol=None if value is None else str(value))

@@ -15,6 +15,7 @@ from dgn_warp.errors import InputError
 from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.grasps import GraspSet
 from dgn_warp.io_utils import atomic_path
+from dgn_warp.objects import ObjectAsset
 
 from .schema import (FLAT_TYPES, FORMAT_VERSION, GRASP_ARRAYS, VALIDATION_FIELDS, get_field, open_stage, stage_format,
                      tf_reason)
@@ -164,8 +165,7 @@ def _author_protocol(prim, protocol: str | None) -> None:
         prim.CreateAttribute("dgn:validationProtocol", Sdf.ValueTypeNames.String, custom=True).Set(str(protocol))
 
 
-def build_stage(grasps: GraspSet, *, hand, object_vertices, object_faces, object_scale, object_source,
-                validation_protocol: str | None = None):
+def build_stage(grasps: GraspSet, *, hand, obj: ObjectAsset, validation_protocol: str | None = None):
     """The stage as an anonymous Sdf layer (nothing touches the disk)."""
     from pxr import Sdf, Usd, UsdGeom, Vt
 
@@ -181,9 +181,9 @@ def build_stage(grasps: GraspSet, *, hand, object_vertices, object_faces, object
     stage.SetTimeCodesPerSecond(TIME_CODES_PER_SECOND)
     stage.SetFramesPerSecond(TIME_CODES_PER_SECOND)
 
-    obj = _mesh(stage, "/World/Object", object_vertices, object_faces, OBJECT_COLOR).GetPrim()
-    obj.CreateAttribute("dgn:scale", Sdf.ValueTypeNames.Float, custom=True).Set(float(object_scale))
-    obj.CreateAttribute("dgn:source", Sdf.ValueTypeNames.String, custom=True).Set(str(object_source))
+    prim = _mesh(stage, "/World/Object", obj.vertices, obj.faces, OBJECT_COLOR).GetPrim()
+    prim.CreateAttribute("dgn:scale", Sdf.ValueTypeNames.Float, custom=True).Set(float(obj.scale))
+    prim.CreateAttribute("dgn:source", Sdf.ValueTypeNames.String, custom=True).Set(str(obj.source))
 
     gp = stage.DefinePrim("/World/Grasps", "Scope")
     gp.CreateAttribute("dgn:formatVersion", Sdf.ValueTypeNames.Int, custom=True).Set(FORMAT_VERSION)
@@ -216,13 +216,11 @@ def export_layer(layer, path: str, fmt: str, mode: int | None = None) -> None:
         raise InputError(path, f"cannot write ({e.strerror or e})") from None
 
 
-def write_grasp_stage(path: str, grasps: GraspSet, *, hand, object_vertices: np.ndarray, object_faces: np.ndarray,
-                      object_scale: float, object_source: str, keep: str = "all",
+def write_grasp_stage(path: str, grasps: GraspSet, *, hand, obj: ObjectAsset, keep: str = "all",
                       validation_protocol: str | None = None) -> str:
-    """Write ``grasps`` of ``hand`` on an object as a stage at ``path``; returns the absolute path written.
+    """Write ``grasps`` of ``hand`` on ``obj`` as a stage at ``path``; returns the absolute path written.
 
-    object_vertices: (V, 3) [m] in the object (= world) frame, already normalized and scaled; object_faces: (F, 3)
-    int triangles; object_scale: the scale applied to the normalized mesh; object_source: where the mesh came from.
+    The object's mesh (object frame = stage world frame), ``scale`` and ``source`` are stored with the grasps.
     keep: "all" writes every grasp, "passed" only those with ``passed_filter``. The file format follows the
     extension (.usda text, .usdc/.usd crate). Atomic: on any failure no file is left at ``path``.
     validation_protocol: the protocol the grasps' validation results come from (``dgn:validationProtocol``), if any.
@@ -233,9 +231,7 @@ def write_grasp_stage(path: str, grasps: GraspSet, *, hand, object_vertices: np.
     if keep == "passed":
         grasps = grasps.subset(np.asarray(grasps.passed_filter, dtype=bool))
     _check_grasps(grasps, hand)
-    layer = build_stage(grasps, hand=hand, object_vertices=object_vertices, object_faces=object_faces,
-                        object_scale=object_scale, object_source=object_source,
-                        validation_protocol=validation_protocol)
+    layer = build_stage(grasps, hand=hand, obj=obj, validation_protocol=validation_protocol)
     path = os.path.abspath(path)
     export_layer(layer, path, fmt)
     return path

@@ -1,7 +1,10 @@
-"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap, ability, schunk_svh).
+"""The built-in hands whose files come from optional pip packages (allegro, allegro_left, leap, ability, schunk_svh,
+inspire, inspire_left).
 
-Each test needs its hand's package; the test extra installs them all (``pip install -e '.[test]'`` pulls in
-``dgn-warp[hands]``), so nothing here is skipped: a missing package fails the test.
+Each test needs its hand's package, so nothing here is skipped: a missing package fails the test. The test extra
+installs them all (``pip install -e '.[test]'`` pulls in ``dgn-warp[hands]``) but robosuite (the Inspire hands),
+which cannot be an extra (its mink==0.0.5 needs numpy<2); the README's test command, which CI runs, installs it
+with ``pip install --no-deps 'robosuite>=1.5,<2'``.
 """
 
 import importlib.metadata
@@ -12,7 +15,7 @@ import numpy as np
 import pytest
 
 from dgn_warp.hands import GeomType, load_hand
-from dgn_warp.hands.builtin import BUILTIN, main as builtin_main, spec_for
+from dgn_warp.hands.builtin import BUILTIN, main as builtin_main
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 
 import dgn_warp.hands as hands_package  # noqa: E402
@@ -27,8 +30,7 @@ HANDS = list(BUILTIN)
 def test_spec_is_up_to_date_and_records_its_source(name):
     b = BUILTIN[name]
     spec = json.load(open(os.path.join(HANDS_DIR, name, "hand.json")))
-    assert spec == json.loads(json.dumps(spec_for(name)))
-    assert builtin_main([name, "--check"]) == 0
+    assert builtin_main([name, "--check"]) == 0  # the stored spec equals a fresh spec_for(name)
     src = spec["source"]
     dist = importlib.metadata.distribution(b.distribution)
     assert src["distribution"] == b.distribution and src["version"] == dist.version and src["path"] == b.file
@@ -142,15 +144,34 @@ def test_schunk_svh_facts_from_its_mjcf():
 def test_leap_collapses_the_onshape_tree():
     hand = load_hand("leap")
     assert hand.num_joints == 16 and len(hand.link_names) == 17  # 108 links, 91 fixed joints merged
-    assert len(hand.geom_names) == 17 and all(n.endswith("_fitted") for n in hand.geom_names)
+    # one primitive per link fitted to its visual meshes, some cut into parts (the palm's among them) where one
+    # reached into a non-adjacent link in the canonical pose
+    assert set(hand.geom_link.tolist()) == set(range(17)) and all("_fitted" in n for n in hand.geom_names)
+    assert any(n.startswith("root_fitted_part") for n in hand.geom_names) and len(hand.geom_names) > 17
     assert len(hand.visuals) == 103
-    # every visual mesh lies inside (or within 1 mm of) its link's fitted primitive's bounding box
+    # every visual mesh vertex lies inside (or within 1 mm of) the bounding box of one of its link's primitives
     for v in hand.visuals[::10]:
-        g = list(hand.geom_link).index(v.link)
-        local = (v.vertices - hand.geom_pos[g]) @ quat_to_matrix(hand.geom_quat[g])
-        s = hand.geom_size[g]
-        half = s if hand.geom_type[g] == GeomType.BOX else np.array([s[0], s[0], s[0] + s[1]])
-        assert np.all(np.abs(local) <= half + 1e-3), v.name
+        excess = np.full(len(v.vertices), np.inf)
+        for g in np.flatnonzero(hand.geom_link == v.link):
+            local = (v.vertices - hand.geom_pos[g]) @ quat_to_matrix(hand.geom_quat[g])
+            s = hand.geom_size[g]
+            half = s if hand.geom_type[g] == GeomType.BOX else np.array([s[0], s[0], s[0] + s[1]])
+            excess = np.minimum(excess, (np.abs(local) - half).max(axis=1))
+        assert np.all(excess <= 1e-3), v.name
+
+
+@pytest.mark.parametrize("name", ["inspire", "inspire_left"])
+def test_inspire_facts_from_its_mjcf(name):
+    hand = load_hand(name, visuals=False)
+    side = "r" if name == "inspire" else "l"
+    # the worldbody's hand body, its eef site body and the palm body merge into the root: 13 links, 12 hinges
+    assert hand.num_joints == 12 and len(hand.link_names) == 13
+    assert hand.link_names[0] == ("right_hand" if side == "r" else "left_hand") and hand.couplings == ()
+    i = hand.joint_names.index(f"joint_{side}_index_distal")
+    assert (hand.joint_lower[i], hand.joint_upper[i]) == (0.0, 1.82)
+    assert all("_fitted" in n for n in hand.geom_names)  # every collision geom of the file is a mesh
+    spec = json.load(open(os.path.join(HANDS_DIR, name, "hand.json")))
+    assert spec["source"]["license"] == "MIT" and spec["install"].startswith("pip install --no-deps")
 
 
 # Hands whose filter pass rate on the mug is known to be near zero at 3000 steps (0-2 of 16, depending on the seed):

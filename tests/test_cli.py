@@ -99,6 +99,7 @@ def test_tiny_synth_run_writes_a_valid_stage(tmp_path):
     assert rc == 0, se
     assert "passed filter" in so and str(out) in so
     assert check_grasp_stage(str(out)) == []
-    grasps, info = read_grasp_stage(str(out))
-    assert len(grasps) == 3 and info["object_source"] == "box"
+    stage = read_grasp_stage(str(out))
+    grasps = stage.grasps
+    assert len(grasps) == 3 and stage.obj.source == "box" and stage.obj.name == "box"
     assert np.all(np.isfinite(grasps.root_position)) and np.all(np.isfinite(grasps.energy))

@@ -19,17 +19,15 @@ def synthesized(tmp_path_factory):
     path = tmp_path_factory.mktemp("messages") / "box.usda"
     assert main(["synth", "--object", "box", "--scale", "0.05", "--num", "2", "--steps", "100", "--out", str(path),
                  "--quiet"]) == 0
-    grasps, info = read_grasp_stage(str(path))
-    return grasps, info
+    stage = read_grasp_stage(str(path))
+    return stage.grasps, stage.obj
 
 
-def _write(path, grasps, info):
+def _write(path, grasps, obj):
     from dgn_warp.hands import load_hand
     from dgn_warp.stages import write_grasp_stage
 
-    write_grasp_stage(str(path), grasps, hand=load_hand(grasps.hand), object_vertices=info["object_vertices"],
-                      object_faces=info["object_faces"], object_scale=info["object_scale"],
-                      object_source=info["object_source"])
+    write_grasp_stage(str(path), grasps, hand=load_hand(grasps.hand), obj=obj)
     return path
 
 
@@ -88,7 +86,7 @@ def test_keep_passed_with_no_passing_grasp_warns(tmp_path, capfd):
                  "--quiet"]) == 0
     err = capfd.readouterr().err
     assert "no grasp passed the filter" in err and "--keep all" in err
-    assert len(read_grasp_stage(str(out))[0]) == 0
+    assert len(read_grasp_stage(str(out)).grasps) == 0
 
 
 def test_synth_summary_accounts_for_the_wall_time(tmp_path, capfd):
@@ -127,21 +125,22 @@ def test_convert_round_trip_keeps_every_field(synthesized, tmp_path, capfd):
     back = tmp_path / "back.USDA"
     assert main(["convert", str(npy), str(back), "--object", "box"]) == 0
     assert "note:" not in capfd.readouterr().out  # nothing was lost
-    h, info_back = read_grasp_stage(str(back))
+    back_stage = read_grasp_stage(str(back))
+    h = back_stage.grasps
     a, b = _fields(g), _fields(h)
     for name in a:
         np.testing.assert_allclose(np.asarray(b[name], float), np.asarray(a[name], float), atol=1e-6,
                                    err_msg=name, equal_nan=True)
     dots = np.abs(np.sum(h.root_orientation * g.root_orientation, axis=1))
     np.testing.assert_allclose(dots, 1.0, atol=1e-5)
-    assert info_back["object_scale"] == pytest.approx(info["object_scale"])
+    assert back_stage.obj.scale == pytest.approx(info.scale)
 
 
 def test_a_reference_npy_says_what_it_lacks_and_validate_takes_its_grasps(synthesized, tmp_path, capfd):
     grasps, info = synthesized
     from dgn_warp.reference_format import to_reference
 
-    entries = [{"scale": e["scale"], "qpos": e["qpos"]} for e in to_reference(grasps, info["object_scale"])]
+    entries = [{"scale": e["scale"], "qpos": e["qpos"]} for e in to_reference(grasps, info.scale)]
     npy = tmp_path / "reference.npy"
     np.save(npy, np.array(entries, dtype=object), allow_pickle=True)
     stage = tmp_path / "imported.usda"

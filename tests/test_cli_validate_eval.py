@@ -22,7 +22,7 @@ def test_validate_writes_results_into_the_stage(small_stage, capsys):
     assert main(["validate", str(small_stage), "--all", "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "strict criterion" in text and "validated" in text
-    g, _ = read_grasp_stage(str(small_stage))
+    g = read_grasp_stage(str(small_stage)).grasps
     assert check_grasp_stage(str(small_stage)) == []
     # every grasp was validated: penetration is measured for all, and the flags agree with the numbers
     assert np.all(np.isfinite(g.max_penetration))
@@ -49,7 +49,7 @@ def test_eval_prints_the_table_and_writes_a_sheet(small_stage, capsys, tmp_path)
     from dgn_warp.stages import read_grasp_stage
 
     # the breakdown of why grasps fail, as the library computes it from the stage
-    assert format_breakdown(failure_breakdown(read_grasp_stage(str(small_stage))[0])) in text
+    assert format_breakdown(failure_breakdown(read_grasp_stage(str(small_stage)).grasps)) in text
     assert "failed the filter:" in text
     from PIL import Image
 
@@ -80,8 +80,9 @@ def test_validate_protocols_are_stored_and_reported(small_stage, capsys, tmp_pat
     assert main(["validate", str(stage), "--all", "--quiet", "--protocol", "dexgraspbench"]) == 0
     text = capsys.readouterr().out
     assert "dexgraspbench (success: < 5 cm and < 15 deg" in text
-    g, info = read_grasp_stage(str(stage))
-    assert info["validation_protocol"] == "dexgraspbench" and check_grasp_stage(str(stage)) == []
+    back = read_grasp_stage(str(stage))
+    g = back.grasps
+    assert back.validation_protocol == "dexgraspbench" and check_grasp_stage(str(stage)) == []
     sim = np.isfinite(g.object_displacement)
     # the benchmark's criterion: 5 cm / 15 deg, penetration gate 1 cm
     assert np.all(g.sim_success_strict[sim] == ((g.object_displacement[sim] < 0.05) & (g.object_rotation[sim] < 15.0)
@@ -92,4 +93,4 @@ def test_validate_protocols_are_stored_and_reported(small_stage, capsys, tmp_pat
     assert main(["validate", str(stage), "--all", "--quiet", "--protocol", "strict"]) == 0
     rows = {ln.split("  ")[1].strip(): ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  ")}
     assert "strict (success: < 2 cm and < 15 deg" in rows["protocol"]
-    assert read_grasp_stage(str(stage))[1]["validation_protocol"] == "strict"
+    assert read_grasp_stage(str(stage)).validation_protocol == "strict"

@@ -110,8 +110,10 @@ def test_dataset_stage_composes_every_job_and_matches_direct_synthesis(reference
     grasps = stage.GetPrimAtPath("/Dataset/ball/scale_0_06/Grasps")
     assert len(grasps.GetAttribute("dgn:rootPosition").Get()) == 3
     # a job's stage holds exactly what the API gives for the same (seed, object, scale)
-    stored, info = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.06"]["stage"]))
-    obj = load_object(info["object_source"], scale=0.06)
+    stored_stage = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.06"]["stage"]))
+    stored = stored_stage.grasps
+    obj = load_object(stored_stage.obj.source, scale=0.06)
+    np.testing.assert_allclose(stored_stage.obj.vertices, obj.vertices, atol=1e-7)  # float32 on disk
     direct = synthesize(shadow, obj, SynthesisConfig(num_grasps=3, seed=2, annealing=AnnealingConfig(steps=8)),
                         device="cpu", progress=False).grasps
     np.testing.assert_array_equal(stored.joint_positions, direct.joint_positions)
@@ -126,7 +128,7 @@ def test_dexgraspnet_layout_and_dataset_evaluation(reference, shadow, tmp_path):
     assert sorted(os.path.basename(p) for p in paths) == ["ball.npy", "brick.npy"]
     back, scales = load_reference(str(tmp_path / "dexgraspnet" / "ball.npy"), shadow)
     np.testing.assert_allclose(scales, [0.06] * 3 + [0.1] * 3)
-    stored, _ = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.1"]["stage"]))
+    stored = read_grasp_stage(os.path.join(reference.out, reference.records["ball_scale0.1"]["stage"])).grasps
     np.testing.assert_allclose(back.joint_positions[3:], stored.joint_positions, atol=1e-6)
     rows, sheets = export.evaluate_dataset(reference.out, sheet_count=2)
     assert [label for label, _ in rows] == ["ball", "brick", "total"]

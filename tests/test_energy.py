@@ -28,6 +28,26 @@ def _energy(shadow, mesh, device, n=2, terms=DEFAULT_TERMS):
     return GraspEnergy(HandArrays.upload(shadow, device), obj, n, 4, terms)
 
 
+def _two_grasps_contacts(device):
+    """(2, 4) candidate indices of the two test grasps' contacts, fixed so values and gradients are comparable."""
+    return wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
+
+
+def _terms_with(term):
+    """The default terms with the one of ``term``'s name replaced by ``term``."""
+    return tuple(term if t.name == term.name else t for t in DEFAULT_TERMS)
+
+
+def _value_and_summed_gradient(E, p0, contacts, term):
+    """A term's (n_grasp,) value at poses ``p0`` and the gradient of its sum over grasps (n_grasp, pose dims)."""
+    pose = wp.array(p0, dtype=float, device=E.device, requires_grad=True)
+    tape = wp.Tape()
+    with tape:
+        E.forward(pose, contacts, tape)
+    tape.backward(grads={E.values[term]: E.ones})
+    return E.values[term].numpy().copy(), pose.grad.numpy().copy()
+
+
 def _value(E, term):
     """The (n_grasp,) array of one term, or of the weighted total ("energy")."""
     return E.energy if term == "energy" else E.values[term]
@@ -36,7 +56,7 @@ def _value(E, term):
 def _poses(shadow, mesh, n, pull_in):
     """Initial poses moved toward the object so contacts, penetration and self-collision are all active."""
     # anchors on the bare hull (hull_inflation=0): the pose these tests were tuned on, every term active
-    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, n, seed=3, config=InitConfig(hull_inflation=0.0))
+    anchors = PalmAnchors.build(mesh, n, seed=3, config=InitConfig(hull_inflation=0.0))
     pose = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(n))).astype(np.float64)
     pose[:, :3] *= pull_in
     rng = np.random.default_rng(0)
@@ -75,7 +95,7 @@ def test_energy_gradients_match_central_differences(shadow, box_mesh, device, te
     E = _energy(shadow, box_mesh, device, n)
     p0 = _poses(shadow, box_mesh, n, 0.45)
     pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
-    contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
+    contacts = _two_grasps_contacts(device)
     E.forward(pose, contacts)
     value = _value(E, term).numpy()
     if term != "E_fc":
@@ -187,17 +207,11 @@ def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
     """The fused value-and-gradient penetration kernels equal the autodiff kernels, value and gradient."""
     n = 2
     p0 = _poses(shadow, box_mesh, n, 0.45)
-    contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
+    contacts = _two_grasps_contacts(device)
     out = {}
     for fused in (True, False):
-        terms = tuple(Penetration(fused=fused) if t.name == "E_pen" else t for t in DEFAULT_TERMS)
-        E = _energy(shadow, box_mesh, device, n, terms)
-        pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
-        tape = wp.Tape()
-        with tape:
-            E.forward(pose, contacts, tape)
-        tape.backward(grads={E.values["E_pen"]: E.ones})
-        out[fused] = (E.values["E_pen"].numpy().copy(), pose.grad.numpy().copy())
+        E = _energy(shadow, box_mesh, device, n, _terms_with(Penetration(fused=fused)))
+        out[fused] = _value_and_summed_gradient(E, p0, contacts, "E_pen")
     assert np.all(out[False][0] > 0)
     np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-4)
     np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-3, atol=1e-3)
@@ -248,3 +262,148 @@ def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
     ijk = np.clip(np.floor((centres - o) / c).astype(int), 0, np.array(g.shape) - 1)
     proved = g[tuple(ijk.T)] > np.linalg.norm(centres - (o + c * (ijk + 0.5)), axis=1)
     assert proved.mean() > 0.2 and not proved[inside].any()
+
+
+def test_force_closure_torque_radius_divides_the_torque_by_the_object_radius(shadow, box_mesh, device):
+    """ForceClosure(torque_radius=True): E_fc = |sum n|^2 + |sum x x n|^2 / r^2 with r the object's radius, checked
+    against the contacts' own normals and positions (numpy), and its tape gradient against central differences."""
+    from dgn_warp.energy_terms import ForceClosure
+
+    n = 2
+    p0 = _poses(shadow, box_mesh, n, 0.45)
+    contacts = _two_grasps_contacts(device)
+    values = {}
+    for scaled in (False, True):
+        terms = _terms_with(ForceClosure(torque_radius=scaled))
+        E = _energy(shadow, box_mesh, device, n, terms)
+        E.forward(wp.array(p0, dtype=float, device=device), contacts)
+        values[scaled] = E.values["E_fc"].numpy().copy()
+        f, t = E.force_sum.numpy(), E.torque_sum.numpy()
+    r = E.obj.radius
+    assert 0.05 < r < 0.1
+    np.testing.assert_allclose(values[False], (f * f).sum(1) + (t * t).sum(1), rtol=1e-5)
+    np.testing.assert_allclose(values[True], (f * f).sum(1) + (t * t).sum(1) / r**2, rtol=1e-5)
+    assert np.all(values[True] - values[False] > 0.1), "the torque part changed nothing: the check is vacuous"
+    # the gradient of the scaled term: tape against central differences
+    pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
+    ad = _tape_gradient(E, pose, contacts, "E_fc", 1)
+    fd = np.zeros_like(ad)
+    for d in range(p0.shape[1]):
+        vals = []
+        for sgn in (1.0, -1.0):
+            q = p0.copy()
+            q[1, d] += sgn * 1e-3
+            E.forward(wp.array(q, dtype=float, device=device), contacts)
+            vals.append(float(E.values["E_fc"].numpy()[1]))
+        fd[d] = (vals[0] - vals[1]) / 2e-3
+    assert np.abs(fd).max() > 1e-2
+    np.testing.assert_allclose(ad, fd, atol=2e-3 * max(1.0, np.abs(fd).max()), rtol=2e-2)
+
+
+def test_penetration_point_area_weights_the_object_points(shadow, box_mesh, device):
+    """Penetration(point_area=a): each object point's depth counts (area / points) / a, so the object-points part
+    of E_pen scales by that factor, in the fused and the tape kernels alike, value and gradient."""
+    n = 2
+    p0 = _poses(shadow, box_mesh, n, 0.45)
+    contacts = _two_grasps_contacts(device)
+    out = {}
+    base_energy = _energy(shadow, box_mesh, device, n, DEFAULT_TERMS)
+    hand, obj = base_energy.hand, base_energy.obj
+    for factor in (None, 2.0, 3.0):
+        for fused in (True, False):
+            area = None if factor is None else obj.area / obj.surface_points.shape[0] / factor
+            E = GraspEnergy(hand, obj, n, 4, _terms_with(Penetration(fused=fused, point_area=area)))
+            out[factor, fused] = _value_and_summed_gradient(E, p0, contacts, "E_pen")
+    assert abs(E.obj.area - box_mesh.area) < 1e-9
+    base, grad = out[None, True]
+    two, three = out[2.0, True][0], out[3.0, True][0]
+    assert np.all(two - base > 1e-4), "no object point inside the hand: the check is vacuous"
+    # E_pen = sphere part + factor * points part: linear in the factor
+    np.testing.assert_allclose(three - two, two - base, rtol=1e-3)
+    np.testing.assert_allclose(out[3.0, True][1] - out[2.0, True][1], out[2.0, True][1] - grad, rtol=1e-2, atol=1e-3)
+    for factor in (2.0, 3.0):
+        np.testing.assert_allclose(out[factor, True][0], out[factor, False][0], rtol=1e-4)
+        np.testing.assert_allclose(out[factor, True][1], out[factor, False][1], rtol=1e-3, atol=1e-3)
+
+
+def test_best_force_magnitudes_match_scipy_and_free_the_thumb(device):
+    """kernels.contact_forces.best_force_magnitudes against scipy's bounded minimizer of the same objective on
+    random contacts, and on a thumb pressing a plate from above against three fingers below (unit forces leave
+    a net force of 2 normals, E = 4; magnitudes in [1, 3] cancel it: thumb 3, fingers 1)."""
+    from scipy.optimize import minimize
+
+    from dgn_warp.kernels.contact_forces import best_force_magnitudes
+
+    rng = np.random.default_rng(4)
+    n, c, scale, ratio = 16, 4, 1.0 / 0.08, 3.0
+    pos = rng.normal(size=(n, c, 3)) * 0.05
+    nrm = rng.normal(size=(n, c, 3))
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    # the plate grasp: thumb at the centre of the top face, fingers below around it (torques cancel)
+    pos[0] = [[0.0, 0.0, 0.0015], [0.01, 0.0, -0.0015], [-0.005, 0.00866, -0.0015], [-0.005, -0.00866, -0.0015]]
+    nrm[0] = [[0, 0, 1], [0, 0, -1], [0, 0, -1], [0, 0, -1]]
+    out = wp.zeros((n, c), dtype=float, device=device)
+    wp.launch(best_force_magnitudes, dim=n, device=device,
+              inputs=[scale, ratio, 200, wp.array(pos.astype(np.float32), dtype=wp.vec3, device=device),
+                      wp.array(nrm.astype(np.float32), dtype=wp.vec3, device=device)], outputs=[out])
+    w = out.numpy().astype(np.float64)
+    A = np.concatenate([nrm, scale * np.cross(pos, nrm)], axis=2)  # (n, c, 6): each contact's unit wrench
+
+    def f(x, k):
+        return float(np.sum((x @ A[k]) ** 2))
+
+    assert np.all(w >= 1.0 - 1e-6) and np.all(w <= ratio + 1e-6)
+    np.testing.assert_allclose(w[0], [3.0, 1.0, 1.0, 1.0], atol=1e-3)
+    assert f(np.ones(c), 0) > 3.9 and f(w[0], 0) < 1e-5
+    for k in range(n):
+        ref = minimize(f, np.ones(c), args=(k,), bounds=[(1.0, ratio)] * c, method="L-BFGS-B", tol=1e-12)
+        assert f(w[k], k) <= f(np.ones(c), k) + 1e-6  # never worse than unit forces
+        assert f(w[k], k) <= ref.fun + 1e-3 * max(1.0, ref.fun), (k, f(w[k], k), ref.fun)
+
+
+def test_force_closure_with_force_ratio_is_differentiable_at_fixed_magnitudes(device):
+    """ForceClosure(force_ratio=...) differentiates E_fc with the best magnitudes held fixed. Checked two ways: the
+    weighted-sums kernel's adjoint by warp.autograd.gradcheck, and the envelope argument itself: the central
+    difference of the minimized E_fc (magnitudes re-solved at each perturbed contact set) equals the partial
+    derivative at the fixed magnitudes, on random contacts where the magnitudes leave 1."""
+    from dgn_warp.kernels.contact_forces import best_force_magnitudes
+    from dgn_warp.kernels.energy import weighted_wrench_sums
+
+    rng = np.random.default_rng(7)
+    n, c, ratio = 12, 4, 3.0
+    pos = rng.normal(size=(n, c, 3)) * 0.05
+    nrm = rng.normal(size=(n, c, 3))
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+
+    def solve(p, q):
+        w = wp.zeros((n, c), dtype=float, device=device)
+        wp.launch(best_force_magnitudes, dim=n, device=device,
+                  inputs=[1.0, ratio, 400, wp.array(p.astype(np.float32), dtype=wp.vec3, device=device),
+                          wp.array(q.astype(np.float32), dtype=wp.vec3, device=device)], outputs=[w])
+        return w.numpy().astype(np.float64)
+
+    def value(w, p, q):
+        f = np.einsum("gc,gcd->gd", w, q)
+        t = np.einsum("gc,gcd->gd", w, np.cross(p, q))
+        return (f * f).sum(1) + (t * t).sum(1)
+
+    w = solve(pos, nrm)
+    assert np.sum(np.abs(w - 1.0).max(axis=1) > 0.1) >= 3, "magnitudes stayed at 1: the check is vacuous"
+    # partial derivative of E wrt the normals at fixed w: dE/dn_i = 2 w_i (f + (t x x_i)), t = sum w x x n
+    f = np.einsum("gc,gcd->gd", w, nrm)
+    t = np.einsum("gc,gcd->gd", w, np.cross(pos, nrm))
+    analytic = 2.0 * w[:, :, None] * (f[:, None, :] + np.cross(t[:, None, :], pos))
+    eps = 1e-3
+    for i, d in ((0, 0), (1, 2), (3, 1)):
+        up, down = nrm.copy(), nrm.copy()
+        up[:, i, d] += eps
+        down[:, i, d] -= eps
+        fd = (value(solve(pos, up), pos, up) - value(solve(pos, down), pos, down)) / (2 * eps)
+        np.testing.assert_allclose(fd, analytic[:, i, d], atol=5e-3 * max(1.0, np.abs(analytic).max()))
+    # the kernel Warp differentiates: its adjoint against finite differences
+    as_wp = lambda a, dt, grad=True: wp.array(a.astype(np.float32), dtype=dt, device=device, requires_grad=grad)  # noqa: E731
+    assert gradcheck(weighted_wrench_sums, dim=(n, c), device=device, eps=1e-3, atol=2e-3, rtol=2e-2,
+                     inputs=[as_wp(w, float, False), as_wp(pos, wp.vec3), as_wp(nrm, wp.vec3)],
+                     outputs=[wp.zeros(n, dtype=wp.vec3, device=device, requires_grad=True),
+                              wp.zeros(n, dtype=wp.vec3, device=device, requires_grad=True)],
+                     show_summary=False, raise_exception=False)

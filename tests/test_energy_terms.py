@@ -47,7 +47,7 @@ def setup(shadow, device):
     mesh = trimesh.creation.box((0.08, 0.06, 0.1))
     obj = ObjectArrays(mesh.vertices, mesh.faces, trimesh.sample.sample_surface(mesh, 300, seed=0)[0], device)
     # anchors on the bare hull (hull_inflation=0): the pose this test was tuned on, penetration active
-    anchors = PalmAnchors.build(mesh.vertices, mesh.faces, 3, seed=1, config=InitConfig(hull_inflation=0.0))
+    anchors = PalmAnchors.build(mesh, 3, seed=1, config=InitConfig(hull_inflation=0.0))
     pose = initial_poses(shadow, anchors, GraspKeys.of(1, np.arange(3))).astype(np.float32)
     pose[:, :3] *= 0.5  # pulled in: contacts, penetration active
     contacts = np.array([[3, 40, 77, 130], [10, 55, 91, 139], [0, 20, 60, 100]], np.int32)

@@ -79,6 +79,7 @@ def test_breakdown_without_direction_records(shadow):
 def test_direction_outcome_through_a_stage_and_an_old_stage(shadow, tmp_path):
     from pxr import Usd
 
+    from dgn_warp.objects import object_from_arrays
     from dgn_warp.stages import check_grasp_stage, read_grasp_stage, write_grasp_stage, write_validation
 
     g = known_failures(shadow)
@@ -86,9 +87,8 @@ def test_direction_outcome_through_a_stage_and_an_old_stage(shadow, tmp_path):
 
     m = trimesh.creation.box((0.1, 0.05, 0.08))
     path = str(tmp_path / "g.usda")
-    write_grasp_stage(path, g, hand=shadow, object_vertices=m.vertices, object_faces=m.faces, object_scale=0.08,
-                      object_source="box")
-    back, _ = read_grasp_stage(path)
+    write_grasp_stage(path, g, hand=shadow, obj=object_from_arrays(m.vertices, m.faces, scale=0.08, source="box"))
+    back = read_grasp_stage(path).grasps
     assert back.direction_outcome.dtype == np.int8
     np.testing.assert_array_equal(back.direction_outcome, g.direction_outcome)
     assert check_grasp_stage(path) == []
@@ -96,18 +96,19 @@ def test_direction_outcome_through_a_stage_and_an_old_stage(shadow, tmp_path):
     stage = Usd.Stage.Open(path)
     stage.GetPrimAtPath("/World/Grasps").RemoveProperty("dgn:directionOutcome")
     stage.GetRootLayer().Save()
-    old, _ = read_grasp_stage(path)
+    old = read_grasp_stage(path).grasps
     assert (old.direction_outcome == DIRECTION_NOT_RUN).all() and check_grasp_stage(path) == []
     np.testing.assert_array_equal(old.sim_success_strict, g.sim_success_strict)
     # validating it again writes the record
     write_validation(path, g)
-    np.testing.assert_array_equal(read_grasp_stage(path)[0].direction_outcome, g.direction_outcome)
+    np.testing.assert_array_equal(read_grasp_stage(path).grasps.direction_outcome, g.direction_outcome)
 
 
 def test_bad_direction_values_are_refused(shadow, tmp_path):
     from pxr import Usd, Vt
 
     from dgn_warp.errors import InputError
+    from dgn_warp.objects import object_from_arrays
     from dgn_warp.stages import read_grasp_stage, write_grasp_stage
 
     import trimesh
@@ -115,8 +116,7 @@ def test_bad_direction_values_are_refused(shadow, tmp_path):
     g = known_failures(shadow)
     m = trimesh.creation.box((0.1, 0.05, 0.08))
     path = str(tmp_path / "g.usda")
-    write_grasp_stage(path, g, hand=shadow, object_vertices=m.vertices, object_faces=m.faces, object_scale=0.08,
-                      object_source="box")
+    write_grasp_stage(path, g, hand=shadow, obj=object_from_arrays(m.vertices, m.faces, scale=0.08, source="box"))
     stage = Usd.Stage.Open(path)
     stage.GetPrimAtPath("/World/Grasps").GetAttribute("dgn:directionOutcome").Set(Vt.IntArray([7] * 48))
     stage.GetRootLayer().Save()

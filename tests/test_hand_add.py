@@ -213,11 +213,11 @@ def test_synth_then_validate_on_the_added_hand(added, tmp_path, capsys):
     stage = tmp_path / "boxhand.usda"
     assert main(["synth", "--hand", str(spec), "--object", "box", "--scale", "0.035", "--num", "4", "--steps",
                  "300", "--out", str(stage), "--quiet"]) == 0
-    g, _ = read_grasp_stage(str(stage))
+    g = read_grasp_stage(str(stage)).grasps
     assert g.hand == "boxhand" and tuple(g.joint_names) == hand.joint_names and len(g) == 4
     assert main(["validate", str(stage), "--hand", str(spec), "--all", "--quiet"]) == 0
     assert "strict criterion" in capsys.readouterr().out
-    g, _ = read_grasp_stage(str(stage))
+    g = read_grasp_stage(str(stage)).grasps
     assert np.all(np.isfinite(g.max_penetration)) and np.isfinite(g.object_displacement).any()
 
 
@@ -321,9 +321,34 @@ def test_info_lists_every_builtin_hand_with_its_extra(capsys):
     assert main(["info"]) == 0
     line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("hands:")][0]
     for name, b in BUILTIN.items():
-        _, ok = extra_status(name)
-        assert f"{name} ({'installed' if ok else f'needs dgn-warp[{b.extra}]'})" in line
+        need, ok = extra_status(name)
+        assert need == (b.install or f"dgn-warp[{b.extra}]")
+        assert f"{name} ({'installed' if ok else f'needs {need}'})" in line
     assert "shadow" in line
+
+
+def test_inspire_without_robosuite_names_the_no_deps_pip_command(tmp_path, capsys):
+    """robosuite cannot be an extra (its mink==0.0.5 needs numpy<2): the error names its --no-deps install."""
+    import dgn_warp.hands as hands_package
+    from dgn_warp.hands.builtin import BUILTIN
+
+    data = json.load(open(os.path.join(os.path.dirname(hands_package.__file__), "inspire", "hand.json")))
+    assert data["extra"] is None and data["install"] == "pip install --no-deps 'robosuite>=1.5,<2'"
+    data["distribution"] = "dgn-warp-test-no-such-distribution"
+    spec = tmp_path / "inspire_missing.json"
+    spec.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=r"pip install --no-deps 'robosuite>=1\.5,<2'"):
+        load_hand(str(spec))
+    assert main(["hand", "check", str(spec)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--no-deps 'robosuite" in err and "Traceback" not in err
+    # the hand is read from robosuite's files alone: loading it never imports robosuite (whose imports need mink
+    # and numpy<2)
+    import sys
+
+    hand = load_hand("inspire")
+    assert hand.source.endswith("robosuite/models/assets/grippers/inspire_right_hand.xml") and hand.visuals
+    assert "robosuite" not in sys.modules and BUILTIN["inspire"].distribution == "robosuite"
 
 
 # An MJCF hand: no <compiler>, so angles are degrees (MJCF's default); a mount body without joints above the palm;

@@ -1,4 +1,4 @@
-"""`dgn-warp hand check`: the built-in hands pass (LEAP's one known overlap excepted), and specs broken on purpose
+"""`dgn-warp hand check`: the built-in hands pass (the Inspire's one known 2 mm overlap excepted), and specs broken on purpose
 fail the check that looks at what was broken, with exit code 1; bad input exits 2."""
 
 import dataclasses
@@ -23,9 +23,12 @@ def test_builtin_hands_pass(name):
                                          else "FK vs MuJoCo", "candidates on surface", "canonical pose: primitives",
                                          "canonical pose: E_spen", "joint limits", "couplings"]
     failed = {r.name: r.detail for r in results if not r.passed}
-    if name == "leap":
-        # known: the one box fitted to all the palm's visual meshes reaches 20 mm into the thumb's second link
-        assert list(failed) == ["canonical pose: primitives"] and "root_fitted" in failed["canonical pose: primitives"]
+    if name == "inspire":
+        # known: the palm's fitted boxes, cut into parts where one box reached 16 mm into the thumb's second link,
+        # still reach 2 mm into it (the cuts stop where no single cut makes the overlap shallower)
+        detail = failed.get("canonical pose: primitives", "")
+        assert list(failed) == ["canonical pose: primitives"] and "r_thumb_proximal_2" in detail, failed
+        assert float(detail.split("deepest ")[1].split(" mm")[0]) < 2.5
     else:
         assert failed == {}
     assert "couplings" in results[-1].name and (name != "shadow" or results[-1].detail.startswith("4 couplings"))

@@ -17,7 +17,7 @@ from dgn_warp.random_streams import GraspKeys
 def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
     obj = load_object(name, scale=0.1)
     n = 64
-    anchors = PalmAnchors.build(obj.vertices, obj.faces, n, seed=0)
+    anchors = PalmAnchors.build(obj, n, seed=0)
     pose = initial_poses(shadow, anchors, GraspKeys.of(0, np.arange(n)), InitConfig())
     root, R, joints = split_pose(pose)
     mesh = trimesh.Trimesh(obj.vertices, obj.faces)
@@ -43,12 +43,12 @@ def test_initial_palms_are_outside_and_face_the_object(shadow, name, device):
 
 def test_a_grasps_initial_pose_depends_on_its_key_not_its_batch(shadow):
     obj = load_object("box", scale=0.08)
-    anchors = PalmAnchors.build(obj.vertices, obj.faces, 12, seed=4)
+    anchors = PalmAnchors.build(obj, 12, seed=4)
     everything = initial_poses(shadow, anchors, GraspKeys.of(7, np.arange(12)))
     odd = initial_poses(shadow, anchors, GraspKeys.of(7, np.arange(1, 12, 2)))
     np.testing.assert_array_equal(odd, everything[1::2])
     # anchors built for fewer grasps are a prefix of those built for more (farthest-point order is greedy)
-    few = PalmAnchors.build(obj.vertices, obj.faces, 5, seed=4)
+    few = PalmAnchors.build(obj, 5, seed=4)
     np.testing.assert_array_equal(few.points, anchors.points[:5])
     # another job key gives other poses on the same anchors
     assert not np.allclose(initial_poses(shadow, anchors, GraspKeys.of(8, np.arange(12))), everything)
@@ -68,7 +68,7 @@ def test_inflated_hull_anchors_spread_approaches_over_directions():
     thin = np.eye(3)[int(np.argmin(hi - lo))]
     face_on = {}
     for r in (0.0, 0.2):
-        a = PalmAnchors.build(obj.vertices, obj.faces, 256, seed=1, config=InitConfig(hull_inflation=r))
+        a = PalmAnchors.build(obj, 256, seed=1, config=InitConfig(hull_inflation=r))
         np.testing.assert_allclose(np.linalg.norm(a.normals, axis=1), 1.0, atol=1e-9)
         reach = np.max((hull.vertices[None] - a.points[:, None]) @ a.normals[..., None], axis=(1, 2))
         assert reach.max() < 1e-9 * max(1.0, float(np.ptp(obj.vertices))) + 1e-9, "a supporting plane per anchor"

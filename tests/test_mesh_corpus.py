@@ -34,11 +34,12 @@ def test_mesh_synthesizes_grasps(name, tmp_path, capfd):
     err = capfd.readouterr().err
     assert rc == 0, err
     assert "Traceback" not in err
-    grasps, info = read_grasp_stage(str(out))
+    stage = read_grasp_stage(str(out))
+    grasps = stage.grasps
     assert len(grasps) == 2
     assert np.all(np.isfinite(grasps.energy)) and np.all(np.isfinite(grasps.root_position))
     # normalized as promised whatever the file's units: the farthest vertex lies --scale from the origin
-    assert np.linalg.norm(info["object_vertices"], axis=1).max() == pytest.approx(0.08, rel=1e-5)
+    assert np.linalg.norm(stage.obj.vertices, axis=1).max() == pytest.approx(0.08, rel=1e-5)
 
 
 @pytest.mark.parametrize("name", sorted(REFUSED))

@@ -161,25 +161,33 @@ def _thumb_tip_box(hand, R0, p0, penetration=0.0002):
     return box, link, R0 @ d, R0 @ tip + p0
 
 
+def _asset(mesh):
+    """The ObjectAsset of a trimesh placed in the grasp frame (not centred: the test poses put it where they want)."""
+    from dgn_warp.objects import object_from_arrays
+
+    return object_from_arrays(mesh.vertices, mesh.faces, scale=float(np.linalg.norm(mesh.vertices, axis=1).max()),
+                              source="test mesh")
+
+
 def test_contacts_find_touching_link(hand):
     R0 = axis_angle_matrix(np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5]), 0.9)
     p0 = np.array([0.3, -0.1, 0.2])
     box, link, normal, tip = _thumb_tip_box(hand, R0, p0)
     far = p0 + np.array([5.0, 0.0, 0.0])
     g = make_grasps(hand, [R0, R0], [p0, far], np.tile(hand.canonical_joints, (2, 1)))
-    (pts, nrm, links), (pts_far, _, links_far) = grasp_contacts(hand, g, box)
+    (pts, nrm, links), (pts_far, _, links_far) = grasp_contacts(hand, g, _asset(box))
     assert list(links) == [link]
     assert np.allclose(nrm[0], normal, atol=1e-6)  # inward: the force the thumb applies on the box
     assert np.linalg.norm(pts[0] - tip) < 3e-3  # on the box face, next to the capsule's extreme point
     assert abs(np.dot(pts[0] - tip, normal)) < 1e-3
     assert len(pts_far) == 0 and len(links_far) == 0
     # a single contact has no force closure; the far hand has none at all
-    assert np.all(grasp_q1(hand, g, box) == 0)
+    assert np.all(grasp_q1(hand, g, _asset(box)) == 0)
 
     # pull the box back by 3 mm: outside the 1 mm default threshold, inside a 5 mm one
     box2, *_ = _thumb_tip_box(hand, R0, p0, penetration=-0.003)
-    assert len(grasp_contacts(hand, g.subset([0]), box2)[0][2]) == 0
-    assert list(grasp_contacts(hand, g.subset([0]), box2, threshold=0.005)[0][2]) == [link]
+    assert len(grasp_contacts(hand, g.subset([0]), _asset(box2))[0][2]) == 0
+    assert list(grasp_contacts(hand, g.subset([0]), _asset(box2), threshold=0.005)[0][2]) == [link]
 
 
 def test_surface_samples_on_geoms(hand):
@@ -211,10 +219,38 @@ def test_contacts_refined_on_flat_palm(hand):
     ball = trimesh.creation.icosphere(subdivisions=5, radius=radius)
     ball.apply_translation(R0 @ (face_c + d * (gap + radius)) + p0)
     g = make_grasps(hand, [R0], [p0], [hand.canonical_joints])
-    pts, nrm, links = grasp_contacts(hand, g, ball)[0]
+    pts, nrm, links = grasp_contacts(hand, g, _asset(ball))[0]
     assert 0 in links
     k = list(links).index(0)
     expect = R0 @ (face_c + d * gap) + p0
     assert abs(np.dot(pts[k] - expect, R0 @ d)) < 1e-4  # the gap is right to 0.1 mm
     assert np.linalg.norm(pts[k] - expect) < 1.5e-3  # laterally, within the sphere mesh's vertex spacing
     assert np.dot(nrm[k], R0 @ d) > 0.99
+
+
+@pytest.mark.parametrize("kind", ["box", "capsule", "sphere"])
+def test_primitive_sdf_against_trimesh(kind):
+    """The one host-side primitive distance (Q1's contact search and ``hand check``) against trimesh's exact
+    distance to a finely tessellated mesh of the same primitive, and its closest points on that surface."""
+    from trimesh.proximity import ProximityQuery
+
+    from dgn_warp.hands.primitives import primitive_sdf
+
+    size = {"box": np.array([0.02, 0.01, 0.015]), "capsule": np.array([0.008, 0.02, 0.0]),
+            "sphere": np.array([0.012, 0.0, 0.0])}[kind]
+    geom = {"box": GeomType.BOX, "capsule": GeomType.CAPSULE, "sphere": GeomType.SPHERE}[kind]
+    if kind == "box":
+        mesh = trimesh.creation.box(extents=2 * size)
+    elif kind == "capsule":
+        mesh = trimesh.creation.capsule(height=2 * size[1], radius=size[0], count=[96, 96])
+        mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    else:
+        mesh = trimesh.creation.icosphere(subdivisions=6, radius=size[0])
+    q = np.random.default_rng(3).uniform(-0.04, 0.04, size=(400, 3))
+    d, closest, normal = primitive_sdf(geom, size, q)
+    tol = 1e-9 if kind == "box" else 2e-5  # tessellation of the round ones
+    np.testing.assert_allclose(d, -ProximityQuery(mesh).signed_distance(q), atol=tol)  # trimesh: + inside
+    np.testing.assert_allclose(np.abs(ProximityQuery(mesh).signed_distance(closest)), 0.0, atol=tol)
+    np.testing.assert_allclose(np.linalg.norm(normal, axis=1), 1.0)
+    outside = d > 0
+    np.testing.assert_allclose(np.linalg.norm(q - closest, axis=1)[outside], d[outside], atol=1e-12)

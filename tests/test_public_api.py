@@ -24,3 +24,22 @@ def test_a_cached_hands_arrays_are_read_only():
     for field in ("link_offset_pos", "geom_size", "contact_point", "sphere_radius", "canonical_joints", "palm_normal"):
         assert not getattr(shadow, field).flags.writeable, field
     assert all(not v.vertices.flags.writeable and not v.faces.flags.writeable for v in shadow.visuals)
+
+
+def test_the_readme_python_example_runs_as_written(tmp_path, monkeypatch, capsys):
+    """The README's "From Python" block, run as printed but for a smaller batch and fewer steps: the documented
+    API is the real one."""
+    import pathlib
+    import re
+
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = re.search(r"### From Python\n\n```python\n(.*?)```", readme, re.S).group(1)
+    small = block.replace("num_grasps=64", "num_grasps=3").replace("steps=2000", "steps=20")
+    assert small != block, "the README example's batch size or step count changed: update this test"
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(small, "README.md", "exec"), scope)
+    stage = scope["stage"]
+    assert type(stage).__name__ == "GraspStage" and len(stage.grasps) == 3
+    assert stage.obj.name == "mug" and stage.validation_protocol == scope["checked"].protocol.value
+    assert (tmp_path / "grasps.usda").is_file()

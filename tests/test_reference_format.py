@@ -64,8 +64,9 @@ def test_cli_converts_both_ways(tmp_path):
     assert main(["convert", str(stage), str(npy)]) == 0
     back = tmp_path / "back.usda"
     assert main(["convert", str(npy), str(back), "--object", "box"]) == 0
-    a, _ = read_grasp_stage(str(stage))
-    b, info = read_grasp_stage(str(back))
+    a = read_grasp_stage(str(stage)).grasps
+    back_stage = read_grasp_stage(str(back))
+    b = back_stage.grasps
     np.testing.assert_allclose(a.joint_positions, b.joint_positions, atol=1e-6)
     np.testing.assert_allclose(a.root_position, b.root_position, atol=1e-6)
-    assert info["object_scale"] == pytest.approx(0.1)
+    assert back_stage.obj.scale == pytest.approx(0.1)

@@ -110,12 +110,11 @@ def test_cli_converts_a_stage_to_a_config_dict_and_back(allegro, tmp_path):
     obj = load_object("sphere", scale=0.05)
     g = _grasps(allegro, n=3)
     stage = tmp_path / "a.usda"
-    write_grasp_stage(str(stage), g, hand=allegro, object_vertices=obj.vertices, object_faces=obj.faces,
-                      object_scale=obj.scale, object_source=obj.source)
+    write_grasp_stage(str(stage), g, hand=allegro, obj=obj)
     npy = tmp_path / "a.npy"
     assert main(["convert", str(stage), str(npy), "--layout", "config-dict"]) == 0
     assert set(np.load(npy, allow_pickle=True).item()) >= {"trans", "rot", "joint_angles"}
     back = tmp_path / "b.usda"
     assert main(["convert", str(npy), str(back), "--hand", "allegro", "--object", "sphere"]) == 0
-    h, _ = read_grasp_stage(str(back))
+    h = read_grasp_stage(str(back)).grasps
     np.testing.assert_allclose(h.joint_positions, g.joint_positions, atol=1e-6)

@@ -23,7 +23,10 @@ def hand():
 
 @pytest.fixture(scope="module")
 def sphere():
-    return trimesh.creation.icosphere(subdivisions=3, radius=RADIUS)
+    from dgn_warp.objects import object_from_arrays
+
+    m = trimesh.creation.icosphere(subdivisions=3, radius=RADIUS)
+    return object_from_arrays(m.vertices, m.faces, scale=RADIUS, source="icosphere")
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +74,7 @@ def test_rasterizer_coverage_and_depth():
 
 def test_contact_sheet(tmp_path, hand, grasps, sphere):
     path = str(tmp_path / "sheet" / "grasps.png")
-    out = render_contact_sheet(path, hand, grasps, sphere.vertices, sphere.faces, cols=4, tile=160, title="test")
+    out = render_contact_sheet(path, hand, grasps, sphere, cols=4, tile=160, title="test")
     assert out == os.path.abspath(path) and os.path.isfile(path)
     assert not [f for f in os.listdir(tmp_path / "sheet") if f.startswith(".tmp")]
     img = np.asarray(Image.open(path).convert("RGB"))
@@ -84,7 +87,7 @@ def test_contact_sheet(tmp_path, hand, grasps, sphere):
 def test_hand_drawn_next_to_object(hand, grasps, sphere):
     tile = 128
     for i in (0, 5):
-        img, ids = render_grasp(hand, grasps, i, sphere.vertices, sphere.faces, tile=tile)
+        img, ids = render_grasp(hand, grasps, i, sphere, tile=tile)
         obj, hnd = _classes(img)
         assert obj.sum() > 200 and hnd.sum() > 200
         # the ids agree with the colours away from silhouettes
@@ -98,7 +101,7 @@ def test_hand_drawn_next_to_object(hand, grasps, sphere):
         assert gap <= 3
     far = grasps.subset([0])
     far.root_position[:] += np.array([1.0, 0.0, 0.0], np.float32)  # a metre away: both shrink, far apart
-    img, _ = render_grasp(hand, far, 0, sphere.vertices, sphere.faces, tile=tile)
+    img, _ = render_grasp(hand, far, 0, sphere, tile=tile)
     obj, hnd = _classes(img)
     yo, xo = np.nonzero(obj)
     yh, xh = np.nonzero(hnd)
@@ -108,8 +111,8 @@ def test_hand_drawn_next_to_object(hand, grasps, sphere):
 def test_collision_geometry_fallback(grasps, sphere, tmp_path):
     """A hand loaded without visual meshes is drawn from its capsules and boxes."""
     bare = load_hand("shadow", visuals=False)
-    img, ids = render_grasp(bare, grasps, 3, sphere.vertices, sphere.faces, tile=96)
+    img, ids = render_grasp(bare, grasps, 3, sphere, tile=96)
     assert (ids == 1).sum() > 300 and (ids == 0).sum() > 300
-    path = render_contact_sheet(str(tmp_path / "bare.png"), bare, grasps, sphere.vertices, sphere.faces,
+    path = render_contact_sheet(str(tmp_path / "bare.png"), bare, grasps, sphere,
                                 indices=[3], tile=400)
     assert os.path.isfile(path)

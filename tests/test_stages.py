@@ -51,10 +51,15 @@ def box_mesh():
     return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.int32)
 
 
-def write(path, grasps, hand, **kw):
+def box_object():
+    from dgn_warp.objects import object_from_arrays
+
     v, f = box_mesh()
-    return write_grasp_stage(str(path), grasps, hand=hand, object_vertices=v, object_faces=f, object_scale=0.08,
-                             object_source="box.obj", **kw)
+    return object_from_arrays(v, f, scale=0.08, source="box.obj")
+
+
+def write(path, grasps, hand, **kw):
+    return write_grasp_stage(str(path), grasps, hand=hand, obj=box_object(), **kw)
 
 
 def assert_same(a: GraspSet, b: GraspSet):
@@ -79,12 +84,16 @@ def test_round_trip(tmp_path, hand, ext):
     with open(path, "rb") as fh:
         magic = fh.read(8)
     assert (magic == b"PXR-USDC") == (ext != "usda")
-    back, obj = read_grasp_stage(path)
-    assert_same(g, back)
+    stage = read_grasp_stage(path)
+    assert_same(g, stage.grasps)
     v, f = box_mesh()
-    np.testing.assert_array_equal(obj["object_vertices"], v)
-    np.testing.assert_array_equal(obj["object_faces"], f)
-    assert obj["object_scale"] == pytest.approx(0.08) and obj["object_source"] == "box.obj"
+    obj = stage.obj
+    np.testing.assert_array_equal(obj.vertices, v)  # float32 on disk, widened without change
+    np.testing.assert_array_equal(obj.faces, f)
+    assert obj.vertices.dtype == np.float64 and obj.faces.dtype == np.int32 and not obj.vertices.flags.writeable
+    assert obj.scale == pytest.approx(0.08) and obj.source == "box.obj" and obj.name == "box.obj"
+    assert obj.was_watertight
+    assert stage.validation_protocol is None
     assert check_grasp_stage(path) == []
     assert oct(os.stat(path).st_mode & 0o077) != "0o0"  # not the temp file's private 0600
 
@@ -138,7 +147,7 @@ def test_link_xforms_follow_fk(tmp_path, hand):
 
 def test_keep_passed(tmp_path, hand):
     g = random_grasps(hand)
-    back, _ = read_grasp_stage(write(tmp_path / "p.usda", g, hand, keep="passed"))
+    back = read_grasp_stage(write(tmp_path / "p.usda", g, hand, keep="passed")).grasps
     assert len(back) == int(g.passed_filter.sum())
     assert_same(g.subset(g.passed_filter), back)
     assert check_grasp_stage(str(tmp_path / "p.usda")) == []
@@ -150,7 +159,7 @@ def test_no_grasps_passed(tmp_path, hand):
     g = random_grasps(hand)
     g.passed_filter[:] = False
     path = write(tmp_path / "empty.usdc", g, hand, keep="passed")
-    back, _ = read_grasp_stage(path)
+    back = read_grasp_stage(path).grasps
     assert len(back) == 0 and back.joint_positions.shape == (0, hand.num_joints)
     assert check_grasp_stage(path) == []
 
@@ -267,7 +276,7 @@ def test_write_validation(tmp_path, hand, ext):
     v.q1[:] = np.float32(0.25)
     v.contact_distance_max[:] = np.nan  # not a validation field: must stay as written
     write_validation(path, v)
-    back, _ = read_grasp_stage(path)
+    back = read_grasp_stage(path).grasps
     for f in ("sim_success", "sim_success_strict", "object_displacement", "object_rotation", "max_penetration",
               "q1"):
         np.testing.assert_array_equal(getattr(back, f), getattr(v, f), err_msg=f)

@@ -119,19 +119,17 @@ def check_stage_input(stage: str) -> None:
     stage_format(stage)
 
 
-def stage_inputs(stage: str, hand_arg: str | None, with_info: bool = False):
+def stage_inputs(path: str, hand_arg: str | None):
+    """(GraspStage, HandModel) of the stage at ``path``: the hand is ``hand_arg`` if given, else the stage's own."""
     from dgn_warp.hands import load_hand
-    from dgn_warp.objects import object_from_arrays
     from dgn_warp.stages import read_grasp_stage
 
-    check_stage_input(stage)
-    grasps, info = read_grasp_stage(stage)
-    hand = load_hand(hand_arg or grasps.hand)
-    if tuple(hand.joint_names) != tuple(grasps.joint_names):
-        raise InputError(stage, f"its joint names do not match hand '{hand.name}' (pass --hand)")
-    obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
-                             source=info["object_source"])
-    return (grasps, hand, obj, info) if with_info else (grasps, hand, obj)
+    check_stage_input(path)
+    stage = read_grasp_stage(path)
+    hand = load_hand(hand_arg or stage.grasps.hand)
+    if tuple(hand.joint_names) != tuple(stage.grasps.joint_names):
+        raise InputError(path, f"its joint names do not match hand '{hand.name}' (pass --hand)")
+    return stage, hand
 
 
 def filter_unevaluated(grasps):

@@ -54,7 +54,8 @@ def cmd_convert(a) -> int:
     src, dst = a.input.lower(), a.output.lower()
     if src.endswith(stage_ext) and dst.endswith(".npy"):
         check_writable(a.output)
-        grasps, hand, obj = stage_inputs(a.input, None if a.hand == "shadow" else a.hand)
+        stage, hand = stage_inputs(a.input, None if a.hand == "shadow" else a.hand)
+        grasps, obj = stage.grasps, stage.obj
         save_reference(a.output, grasps, obj.scale, layout=a.layout)
         print(f"{len(grasps)} grasps -> {a.output} (poses, energies, filter flags and validation results; "
               f"the object mesh is not stored: converting back needs --object {obj.source})")
@@ -77,8 +78,7 @@ def cmd_convert(a) -> int:
                 raise InputError(a.input, "its grasps have different scales; pass --scale to pick one")
             scale = float(scales[0])
         obj = load_object(a.object, scale=scale)
-        path = write_grasp_stage(a.output, grasps, hand=hand, object_vertices=obj.vertices,
-                                 object_faces=obj.faces, object_scale=obj.scale, object_source=obj.source)
+        path = write_grasp_stage(a.output, grasps, hand=hand, obj=obj)
         print(f"{len(grasps)} grasps -> {path}")
         missing = absent_fields(entries)
         if missing:

@@ -49,13 +49,14 @@ def cmd_eval(a) -> int:
     if not sheet.lower().endswith(".png"):
         raise InputError(sheet, "the contact sheet must be a .png file")
     check_writable(sheet)
-    grasps, hand, obj, info = stage_inputs(a.stage, a.hand, with_info=True)
+    stage, hand = stage_inputs(a.stage, a.hand)
+    grasps, obj = stage.grasps, stage.obj
     # Q1 where validation has not stored it, for the grasps the table reports on (passed or validated)
     want = (grasps.passed_filter | np.isfinite(grasps.object_displacement)) & ~np.isfinite(grasps.q1)
     grasps = with_q1(hand, obj, grasps, want, friction=a.mu)
     print(format_table(quality_table(grasps, hand)))
     if np.isfinite(grasps.object_displacement).any():
-        print(f"validation protocol: {protocol_note(info['validation_protocol'])}")
+        print(f"validation protocol: {protocol_note(stage.validation_protocol)}")
     print(format_breakdown(failure_breakdown(grasps)))
     if len(grasps) == 0:
         warn(f"{a.stage} holds no grasps, so no contact sheet was written")
@@ -63,7 +64,7 @@ def cmd_eval(a) -> int:
     # best first: strict success, then paper success, then passing the filter, then Q1, then low energy
     q1 = np.nan_to_num(grasps.q1, nan=-1.0)
     order = np.lexsort((grasps.energy, -q1, ~grasps.passed_filter, ~grasps.sim_success, ~grasps.sim_success_strict))
-    path = render_contact_sheet(sheet, hand, grasps, obj.vertices, obj.faces, indices=order[: a.count],
+    path = render_contact_sheet(sheet, hand, grasps, obj, indices=order[: a.count],
                                 title=f"{hand.name} / {obj.name}: best {min(a.count, len(grasps))} grasps")
     print(f"contact sheet: {path}")
     return 0

@@ -19,8 +19,8 @@ def cmd_info(a) -> int:
     init_warp()
     hands = []
     for name in builtin_hands():
-        extra, ok = extra_status(name)
-        hands.append(name if extra is None else f"{name} ({'installed' if ok else f'needs dgn-warp[{extra}]'})")
+        need, ok = extra_status(name)
+        hands.append(name if need is None else f"{name} ({'installed' if ok else f'needs {need}'})")
     print("hands:   " + ", ".join(hands))
     print("objects: " + ", ".join(builtin_objects()))
     print("devices: " + ", ".join(str(d) for d in wp.get_devices()))

@@ -81,8 +81,7 @@ def cmd_synth(a) -> int:
     if a.keep == "passed" and n_pass == 0:
         warn(f"no grasp passed the filter, so {out} holds no grasps (--keep all writes them all, flagged)")
     t = time.perf_counter()
-    path = write_grasp_stage(out, g, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
-                             object_scale=obj.scale, object_source=obj.source, keep=a.keep,
+    path = write_grasp_stage(out, g, hand=hand, obj=obj, keep=a.keep,
                              validation_protocol=vconfig.protocol.value if a.validate and n_pass else None)
     t_write = time.perf_counter() - t
     t_total = time.perf_counter() - t_start

@@ -94,7 +94,8 @@ def cmd_validate(a) -> int:
     check_stage_input(a.stage)
     check_writable(a.stage)  # the results go into the stage: refuse a read-only one before simulating
     device = resolve_device(a.device)
-    grasps, hand, obj = stage_inputs(a.stage, a.hand)
+    stage, hand = stage_inputs(a.stage, a.hand)
+    grasps, obj = stage.grasps, stage.obj
     if len(grasps) == 0:
         warn(f"{a.stage} holds no grasps; nothing to validate")
         return 0

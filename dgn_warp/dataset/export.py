@@ -38,8 +38,8 @@ def export_dexgraspnet(out: str, folder: str, *, which: GraspSelection = GraspSe
 
     by_object: dict[str, list[dict]] = {}
     for r in finished_jobs(out):
-        grasps, info = read_grasp_stage(os.path.join(out, r["stage"]))
-        by_object.setdefault(r["object"], []).extend(to_reference(_selected(grasps, which), info["object_scale"]))
+        stage = read_grasp_stage(os.path.join(out, r["stage"]))
+        by_object.setdefault(r["object"], []).extend(to_reference(_selected(stage.grasps, which), stage.obj.scale))
     os.makedirs(folder, exist_ok=True)
     paths = []
     for code, entries in by_object.items():
@@ -59,7 +59,6 @@ def evaluate_dataset(out: str, *, sheets: bool = True, sheet_count: int = 12, mu
 
     from dgn_warp.grasps import GraspSet
     from dgn_warp.metrics import quality_row
-    from dgn_warp.objects import object_from_arrays
     from dgn_warp.pipeline.validator import with_q1
     from dgn_warp.render import render_contact_sheet
     from dgn_warp.stages import read_grasp_stage
@@ -70,10 +69,9 @@ def evaluate_dataset(out: str, *, sheets: bool = True, sheet_count: int = 12, mu
     per_object: dict[str, list] = {}
     hand = None
     for r in jobs:
-        grasps, info = read_grasp_stage(os.path.join(out, r["stage"]))
+        stage = read_grasp_stage(os.path.join(out, r["stage"]))
+        grasps, obj = stage.grasps, stage.obj
         hand = hand if hand is not None and hand.name == grasps.hand else cached_hand(r["settings"]["hand"])
-        obj = object_from_arrays(info["object_vertices"], info["object_faces"], scale=info["object_scale"],
-                                 source=info["object_source"])
         grasps = with_q1(hand, obj, grasps, grasps.passed_filter & ~np.isfinite(grasps.q1), friction=mu)
         per_object.setdefault(r["object"], []).append((grasps, obj))
     rows, paths = [], []
@@ -87,8 +85,8 @@ def evaluate_dataset(out: str, *, sheets: bool = True, sheet_count: int = 12, mu
             q1 = np.nan_to_num(grasps.q1, nan=-1.0)
             order = np.lexsort((grasps.energy, -q1, ~grasps.passed_filter, ~grasps.sim_success,
                                 ~grasps.sim_success_strict))
-            paths.append(render_contact_sheet(os.path.join(out, "sheets", f"{code}.png"), hand, grasps, obj.vertices,
-                                              obj.faces, indices=order[:sheet_count],
+            paths.append(render_contact_sheet(os.path.join(out, "sheets", f"{code}.png"), hand, grasps, obj,
+                                              indices=order[:sheet_count],
                                               title=f"{hand.name} / {code} at {obj.scale:g} m"))
     rows.append(("total", quality_row(GraspSet.concatenate(everything), hand)))
     return rows, paths

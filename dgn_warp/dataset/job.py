@@ -3,6 +3,7 @@ its record, each written atomically."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -96,7 +97,7 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
         counts["validated_strict"] = int(grasps.sim_success_strict[passed].sum())
     t_validate = time.perf_counter() - t
     stage = os.path.join(out, job.stage_path)
-    write_grasp_stage(stage, grasps, hand=hand, object_vertices=obj.vertices, object_faces=obj.faces,
-                      object_scale=obj.scale, object_source=job.mesh)
+    # the stage names the mesh as the job does (relative to the dataset's mesh folder), not as it was opened
+    write_grasp_stage(stage, grasps, hand=hand, obj=dataclasses.replace(obj, source=job.mesh))
     return {**counts, "stage": job.stage_path, "stage_bytes": os.path.getsize(stage), "stage_sha256": _sha256(stage),
             "synth_seconds": round(t_synth, 3), "validate_seconds": round(t_validate, 3)}

@@ -93,7 +93,7 @@ class Synthesizer:
         self.hand_arrays = HandArrays.upload(hand, device)
         self.num_grasps = n_total = int(config.num_grasps)
         self.job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
-        self.anchors = PalmAnchors.build(obj.vertices, obj.faces, n_total,
+        self.anchors = PalmAnchors.build(obj, n_total,
                                          seed=job_stream_seed(self.job, Stream.PALM_ANCHORS), config=config.init)
         self.bytes_per_grasp = memory_per_grasp(self.hand_arrays, self.object_arrays, config.annealing.n_contact,
                                                 config.terms)
@@ -123,7 +123,8 @@ class Synthesizer:
             t = time.perf_counter()
             keys = GraspKeys.of(self.job, np.arange(b0, b0 + n))
             pose0 = initial_poses(hand, self.anchors, keys, config.init)
-            contacts0 = keys.integers(Stream.INITIAL_CONTACTS, ac.n_contact, len(hand.contact_link))
+            draw = keys.distinct_integers if ac.distinct_contacts else keys.integers
+            contacts0 = draw(Stream.INITIAL_CONTACTS, ac.n_contact, len(hand.contact_link))
             opt = self._optimizer(n)
             energy = opt.energy
             opt.reset(pose0, contacts0, keys)

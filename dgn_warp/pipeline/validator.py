@@ -53,7 +53,7 @@ def with_q1(hand: HandModel, obj, grasps: GraspSet, which, *, friction: float = 
     out = grasps.subset(np.arange(len(grasps)))
     idx = np.arange(len(grasps))[np.asarray(which)] if len(grasps) else np.zeros(0, np.int64)
     if len(idx):
-        out.q1[idx] = grasp_q1(hand, out.subset(idx), obj.trimesh, mu=friction)
+        out.q1[idx] = grasp_q1(hand, out.subset(idx), obj, mu=friction)
     return out
 
 

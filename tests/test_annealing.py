@@ -1,0 +1,62 @@
+"""The annealer's contact resampling kernel: distinct contacts stay distinct, every candidate stays reachable."""
+
+import numpy as np
+import warp as wp
+
+from dgn_warp.kernels.annealing import resample_contacts
+from dgn_warp.random_streams import GraspKeys, Stream
+
+
+def _resample(device, current, steps, num_candidates, distinct, probability=1.0):
+    """Run ``steps`` resampling steps from ``current`` (n, c), each proposal becoming the next current."""
+    n = current.shape[0]
+    cur = wp.array(current.astype(np.int32), dtype=int, device=device)
+    prop = wp.zeros_like(cur)
+    seed = wp.array(GraspKeys.of(5, np.arange(n)).kernel_seed(Stream.CONTACT_RESAMPLING), dtype=int, device=device)
+    seen = []
+    for s in range(steps):
+        step = wp.array([s], dtype=int, device=device)
+        wp.launch(resample_contacts, dim=n, device=device,
+                  inputs=[probability, probability, steps, num_candidates, distinct, cur, step, seed], outputs=[prop])
+        wp.copy(cur, prop)
+        seen.append(prop.numpy().copy())
+    return np.stack(seen)  # (steps, n, c)
+
+
+def test_distinct_contacts_stay_distinct_and_cover_the_candidates(device):
+    keys = GraspKeys.of(5, np.arange(64))
+    start = keys.distinct_integers(Stream.INITIAL_CONTACTS, 4, 6)
+    assert all(len(set(r)) == 4 for r in start)
+    seen = _resample(device, start, 200, 6, True)  # 4 of only 6 candidates: collisions would be frequent
+    assert all(len(set(row)) == 4 for row in seen.reshape(-1, 4)), "a grasp repeated a contact"
+    assert seen.min() >= 0 and seen.max() < 6
+    counts = np.bincount(seen.reshape(-1), minlength=6)
+    assert counts.min() > 0.8 * counts.mean(), counts  # every candidate drawn about equally often
+
+
+def test_with_replacement_repeats_happen(device):
+    """The reference's sampling (distinct off) does repeat contacts: the test above is not vacuous."""
+    start = GraspKeys.of(5, np.arange(64)).distinct_integers(Stream.INITIAL_CONTACTS, 4, 6)
+    seen = _resample(device, start, 50, 6, False)
+    assert np.mean([len(set(row)) < 4 for row in seen.reshape(-1, 4)]) > 0.5
+
+
+def test_resampling_probability_zero_keeps_contacts(device):
+    start = GraspKeys.of(5, np.arange(8)).distinct_integers(Stream.INITIAL_CONTACTS, 4, 140)
+    seen = _resample(device, start, 5, 140, True, probability=0.0)
+    np.testing.assert_array_equal(seen[-1], start)
+
+
+def test_synthesis_with_distinct_contacts_ends_with_distinct_contacts(shadow, device):
+    """AnnealingConfig(distinct_contacts=True) through synthesize: the initial draw and every resampling keep
+    each grasp's contacts distinct candidates, to the end of the run."""
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.objects import load_object
+    from dgn_warp.pipeline.synthesizer import synthesize
+
+    cfg = SynthesisConfig(num_grasps=8, seed=1, annealing=AnnealingConfig(steps=60, distinct_contacts=True))
+    result = synthesize(shadow, load_object("box", scale=0.1), cfg, device=device, progress=False)
+    idx = result.contact_indices
+    assert idx.shape == (8, 4)
+    assert all(len(set(row)) == 4 for row in idx.tolist()), idx
