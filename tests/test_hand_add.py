@@ -263,7 +263,17 @@ def test_pose_override_is_applied_and_recorded(tmp_path, capsys):
     assert not (tmp_path / "c.json").exists()
 
 
-@pytest.mark.parametrize("case", ["missing", "not_xml", "not_a_hand", "no_joints", "bad_fraction", "bad_out"])
+def test_fit_split_settings_are_passed_and_recorded(tmp_path):
+    urdf = _write_box_hand(tmp_path)
+    spec = tmp_path / "b.json"
+    assert main(["hand", "add", str(urdf), "--name", "b", "--out", str(spec), "--max-fit-parts", "3",
+                 "--fit-overlap-tolerance", "0.001"]) == 0
+    cfg = json.loads(spec.read_text())["onboarding"]["config"]
+    assert cfg["max_fit_parts"] == 3 and cfg["fit_overlap_tolerance"] == 0.001
+
+
+@pytest.mark.parametrize("case", ["missing", "not_xml", "not_a_hand", "no_joints", "bad_fraction", "bad_out",
+                                  "bad_parts", "bad_tolerance"])
 def test_hand_add_bad_input_is_one_line(tmp_path, capsys, case):
     f = tmp_path / "h.urdf"
     args = ["hand", "add", str(f), "--name", "h", "--out", str(tmp_path / "h.json")]
@@ -274,19 +284,28 @@ def test_hand_add_bad_input_is_one_line(tmp_path, capsys, case):
     elif case == "no_joints":
         f.write_text('<robot name="r"><link name="a"><collision><geometry><box size="1 1 1"/></geometry>'
                      '</collision></link></robot>')
-    elif case in ("bad_fraction", "bad_out"):
+    elif case in ("bad_fraction", "bad_out", "bad_parts", "bad_tolerance"):
         _write_box_hand(tmp_path)
         f = tmp_path / "boxhand.urdf"
         args[2] = str(f)
         if case == "bad_fraction":
             args += ["--open-fraction", "1.5"]
+        elif case == "bad_parts":
+            args += ["--max-fit-parts", "0"]
+        elif case == "bad_tolerance":
+            args += ["--fit-overlap-tolerance", "-1"]
         else:
             args[-1] = str(tmp_path / "nofolder" / "h.json")
-    assert main(args) == 2
+    try:
+        rc = main(args)
+    except SystemExit as exit_:  # argparse's own checks (a non-positive --max-fit-parts) exit at parse time
+        rc = exit_.code
+    assert rc == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert {"missing": "not found", "not_xml": "malformed", "not_a_hand": "<svg>", "no_joints": "no revolute",
-            "bad_fraction": "--open-fraction", "bad_out": "does not exist"}[case] in err
+            "bad_fraction": "--open-fraction", "bad_out": "does not exist", "bad_parts": "--max-fit-parts",
+            "bad_tolerance": "--fit-overlap-tolerance"}[case] in err
     assert not os.path.exists(tmp_path / "h.json")
 
 

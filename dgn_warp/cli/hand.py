@@ -28,6 +28,11 @@ def add_hand_parser(sub) -> None:
     a.add_argument("--num-contacts", type=positive_int, default=d.num_contacts, help="contact candidates")
     a.add_argument("--no-palm-contacts", action="store_true", help="no contact candidates on the palm")
     a.add_argument("--seed", type=int, default=d.seed, help="seed of the candidate sampling")
+    a.add_argument("--max-fit-parts", type=positive_int, default=d.max_fit_parts,
+                   help="most parts a fitted primitive is cut into where it reaches into a non-adjacent link in the "
+                        "canonical pose (1: never cut)")
+    a.add_argument("--fit-overlap-tolerance", type=float, default=d.fit_overlap_tolerance, metavar="METRES",
+                   help="overlap [m] between fitted primitives of non-adjacent links that is left uncut")
     a.add_argument("--pose", action="append", default=[], metavar="JOINT=RAD",
                    help="set one joint of the canonical pose (repeatable), e.g. to oppose a thumb")
     k = hs.add_parser("check", help="check a hand: FK against MuJoCo/yourdfpy, candidates on the surface, canonical "
@@ -53,6 +58,8 @@ def cmd_hand(a) -> int:
         raise InputError("--open-fraction", f"must lie in [0, 1], got {a.open_fraction}")
     if not a.name or any(c in a.name for c in "/\\"):
         raise InputError("--name", f"'{a.name}' is not a usable hand name")
+    if not 0 <= a.fit_overlap_tolerance <= 0.01:
+        raise InputError("--fit-overlap-tolerance", f"must lie in [0, 0.01] m, got {a.fit_overlap_tolerance}")
     out = a.out or f"{a.name}.json"
     if not out.endswith(".json"):
         raise InputError(out, "a hand spec must be a .json file")
@@ -67,6 +74,7 @@ def cmd_hand(a) -> int:
             raise InputError(f"--pose {item}", "expected JOINT=RADIANS")
     config = OnboardConfig(fit_shape=FitShape(a.fit_shape), open_fraction=a.open_fraction,
                            num_contacts=a.num_contacts, palm_contacts=not a.no_palm_contacts, seed=a.seed,
+                           max_fit_parts=a.max_fit_parts, fit_overlap_tolerance=a.fit_overlap_tolerance,
                            pose_overrides=tuple(overrides))
     spec = onboard(a.file, name=a.name, spec_path=out, config=config)
     write_spec(spec, out)
