@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# The smallest GPU session: CUDA against CPU synthesis throughput on the same host, and the CUDA cases of the energy
+# and annealing tests. They need only warp-lang, trimesh and manifold3d (no Newton, no USD), packed into two parts
+# of under 50 MiB, so the whole session is two device calls and fits a few minutes of device time.
+#   here:  bash benchmarks/gpu_quick.sh pack      (writes .gpu/p0 and .gpu/p1; .gpu/ is git-ignored)
+#   call 1 (carry [".gpu/p0"]):  mkdir -p /tmp/gpu-parts && cp .gpu/p0/gpart.0 /tmp/gpu-parts/
+#   call 2 (carry [".gpu/p1"]):  bash benchmarks/gpu_quick.sh run         (logs under $OUT as it goes)
+set -uo pipefail
+case ${1:-} in
+  pack)
+    set -e
+    tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
+    plat=(--platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64)
+    python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" \
+      -d "$tmp/whl" warp-lang==1.20.1 trimesh==5.2.5 manifold3d==4.0.0
+    mkdir "$tmp/site" && (cd "$tmp/site" && for w in "$tmp"/whl/warp_lang-* "$tmp"/whl/trimesh-*; do unzip -q "$w"; done \
+      && rm -rf warp/examples warp/tests)  # both wheels are plain zips with nothing to install but files
+    tar cf - -C "$tmp/site" . | xz -T2 -6 > "$tmp/site.tar.xz"  # about 5 minutes on 2 cores: 370 MB to 103 MB
+    rm -rf .gpu && mkdir -p .gpu/p0 .gpu/p1
+    split -n 2 -d -a 1 "$tmp/site.tar.xz" "$tmp/gpart."
+    mv "$tmp/gpart.0" .gpu/p0/ && mv "$tmp/gpart.1" .gpu/p1/ && cp "$tmp"/whl/manifold3d-*.whl .gpu/p1/
+    grep -qx '/.gpu/' .git/info/exclude 2>/dev/null || echo '/.gpu/' >> .git/info/exclude
+    du -sh .gpu/p0 .gpu/p1 ;;
+  run)
+    OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/site
+    cat /tmp/gpu-parts/gpart.0 .gpu/p1/gpart.1 | xz -d -T4 | tar x -C /tmp/site
+    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p1/manifold3d-*.whl
+    # the package-dir mapping (kernels/, hands/, stages/ -> dgn_warp.*) mirrored with links; pytest runs with -P so
+    # the checkout's own dgn_warp/ does not hide the mirror
+    mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
+    for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
+    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; date -u; } > "$OUT/gpu.txt" 2>&1
+    ( timeout 200 python3 -P benchmarks/synthesis_throughput.py --device cpu --batches 16,64 --steps 10 --warmup 20 \
+        --no-cold > "$OUT/cpu_tp.txt" 2>&1 ) &
+    timeout "${CUDA_LIMIT:-200}" python3 -P benchmarks/synthesis_throughput.py --device cuda \
+      --batches 1024,4096,16384,65536 --steps 50 --warmup 100 --no-cold > "$OUT/cuda_tp.txt" 2>&1
+    echo "cuda rc=$?" >> "$OUT/cuda_tp.txt"
+    timeout "${TEST_LIMIT:-120}" python3 -P -m pytest -q -p no:cacheprovider tests/test_energy.py \
+      tests/test_energy_terms.py tests/test_annealing.py -k cuda > "$OUT/cuda_tests.txt" 2>&1
+    echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
+    wait
+    cat "$OUT"/*.txt ;;
+  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run" >&2; exit 2 ;;
+esac
