@@ -19,9 +19,10 @@ needs from the file alone:
 - **Palm frame and normal.** The palm is the root link. Each joint's *closing* side is the side of 0 with the
   larger range (a joint whose range is symmetric about 0 within ``symmetric_tolerance`` is an abduction joint and
   has none). The palm normal is the mean motion of the finger geometry when every closing joint moves
-  ``normal_probe`` rad toward its closing side from the open pose, snapped to the nearest face normal of the
-  palm's primitive (of the root's primitives, the one nearest the finger bases) when that is a box and the two
-  are within 30 degrees. The palm centre is the centre of that face.
+  ``normal_probe`` rad toward its closing side from the open pose, over the finger chains that agree with the
+  chains' consensus (each chain one vote: a thumb closing across the palm is left out), snapped to the nearest
+  face normal of the palm's primitive (of the root's primitives, the one nearest the finger bases) when that is
+  a box and the two are within 30 degrees. The palm centre is the centre of that face.
 - **Canonical open pose.** Abduction joints at the middle of their range; every other joint at
   ``open_fraction`` of its closing range from the open end (0 clipped into the range).
 - **Contact candidates** on the side of every finger link and the palm that faces the grasp centre, and
@@ -214,6 +215,48 @@ def _geom_centres(kin, q):
     return np.einsum("gij,gj->gi", R[gl], kin["geom_pos"]) + p[gl]
 
 
+_CHAIN_AGREEMENT_DEG = 30.0  # [deg] a finger chain whose closing motion is farther than this from the chains'
+# consensus direction (each chain one vote) does not count toward the palm normal
+
+
+def _consensus_chains(kin: dict, moved: np.ndarray, fingers: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Which finger geometries count toward the palm normal (mask (G,)), and the chains left out (their root links'
+    names).
+
+    A chain is a child link of the root and everything below it. Each chain's closing motion (the mean motion of
+    its geometry) is one vote; the consensus is the mean of the votes' unit directions, and a chain more than
+    ``_CHAIN_AGREEMENT_DEG`` from it is left out, as long as at least half of the chains remain. A thumb moves
+    across the palm when it closes (its rotation joint turns it toward the fingers), so it has most of a hand's
+    joints and geometry moving sideways: in a plain mean over the geometry it tilts the normal toward itself
+    (the Inspire's by 34 deg), while the fingers agree with one another.
+    """
+    parent = kin["link_parent"]
+
+    def chain(li: int) -> int:
+        while parent[li] > 0:
+            li = int(parent[li])
+        return li
+
+    gl = np.asarray(kin["geom_link"], dtype=np.int64)
+    roots = np.array([chain(int(l)) if f else -1 for l, f in zip(gl, fingers)])
+    votes = {}
+    for c in sorted(set(roots[fingers].tolist())):
+        m = moved[roots == c].mean(axis=0)
+        if np.linalg.norm(m) > 1e-9:
+            votes[c] = m / np.linalg.norm(m)
+    if len(votes) < 3:  # no majority to speak of
+        return fingers, []
+    mean = np.mean(list(votes.values()), axis=0)
+    if not np.linalg.norm(mean) > 1e-9:
+        return fingers, []
+    mean /= np.linalg.norm(mean)
+    cos_min = math.cos(math.radians(_CHAIN_AGREEMENT_DEG))
+    out = [c for c, v in votes.items() if v @ mean < cos_min]
+    if not out or len(votes) - len(out) < len(votes) / 2:
+        return fingers, []
+    return fingers & ~np.isin(roots, out), [kin["link_names"][c] for c in out]
+
+
 def palm_frame(kin: dict, q_open: np.ndarray, sign: np.ndarray, probe: float):
     """(palm normal, palm centre, how they were found), in the root frame; see the module docstring."""
     lo, hi = kin["joint_lower"], kin["joint_upper"]
@@ -223,11 +266,16 @@ def palm_frame(kin: dict, q_open: np.ndarray, sign: np.ndarray, probe: float):
     if not fingers.any() or not sign.any():
         raise InputError("hand", "cannot find the palm normal: no finger geometry moves when the joints close "
                                  "(set palm_normal and palm_center in the spec)")
-    motion = (_geom_centres(kin, q_probe) - _geom_centres(kin, q_open))[fingers].mean(axis=0)
+    moved = _geom_centres(kin, q_probe) - _geom_centres(kin, q_open)
+    keep, dropped = _consensus_chains(kin, moved, fingers)
+    motion = moved[keep].mean(axis=0)
     if not np.linalg.norm(motion) > 1e-9:
         raise InputError("hand", "cannot find the palm normal: closing the joints does not move the fingers")
     n = motion / np.linalg.norm(motion)
     how = "mean motion of the finger geometry when the joints close"
+    if dropped:
+        how += (f" (of the chains that agree within {_CHAIN_AGREEMENT_DEG:g} deg; left out: "
+                + ", ".join(dropped) + ")")
     palm = [g for g in range(len(gl)) if gl[g] == 0]
     if not palm:
         return n, np.zeros(3), how + "; palm centre at the root origin (the root has no geometry)"
