@@ -174,6 +174,27 @@ def test_inspire_facts_from_its_mjcf(name):
     assert spec["source"]["license"] == "MIT" and spec["install"].startswith("pip install --no-deps")
 
 
+@pytest.mark.parametrize("name", ["inspire", "inspire_left"])
+def test_inspire_palm_normal_is_the_fingers_closing_direction(name):
+    # The Inspire's thumb has 4 of its 12 joints and turns across the palm as it closes: in a plain mean over the
+    # finger geometry's closing motion it tilted the palm normal 34 deg toward itself. The four fingers' tips move
+    # along the normal when their proximal joints close from the open pose.
+    side = "r" if name == "inspire" else "l"
+    hand = load_hand(name, visuals=False)
+    q0 = np.clip(np.zeros(hand.num_joints), hand.joint_lower, hand.joint_upper)
+    q1 = q0.copy()
+    fingers = ("index", "middle", "ring", "pinky")
+    for f in fingers:
+        q1[hand.joint_names.index(f"joint_{side}_{f}_proximal")] += 0.1
+    (_, p0), (_, p1) = link_transforms(hand, q0), link_transforms(hand, q1)
+    for f in fingers:
+        li = hand.link_names.index(f"{side}_{f}_distal")
+        m = (p1[li] - p0[li]) / np.linalg.norm(p1[li] - p0[li])
+        assert m @ hand.palm_normal > np.cos(np.radians(10)), (f, m, hand.palm_normal)
+    spec = json.load(open(os.path.join(HANDS_DIR, name, "hand.json")))
+    assert f"left out: {side}_thumb_proximal_1" in spec["onboarding"]["derived"]["palm_normal"]
+
+
 # Hands whose filter pass rate on the mug is known to be near zero at 3000 steps (0-2 of 16, depending on the seed):
 # experimental (README, "The hand").
 LOW_PASS_RATE = {"ability", "schunk_svh"}

@@ -173,6 +173,30 @@ def test_palm_frame_open_pose_and_couplings_from_the_file(added):
     assert spec["onboarding"]["config"]["fit_shape"] == "auto" and spec["collapse_fixed"] is True
 
 
+def test_palm_normal_leaves_out_the_chain_that_disagrees():
+    from dgn_warp.hands.onboard import _consensus_chains
+
+    # root 0; five chains of two links each (1-2, 3-4, ..., 9-10); chain 9-10 (a thumb) has three geometries per
+    # link and moves across the palm, the other four move along -x
+    parent = np.array([-1] + [0, 1] * 5)
+    for i in range(2, 11, 2):
+        parent[i] = i - 1
+    geom_link = [0] + [1, 2, 3, 4, 5, 6, 7, 8] + [9, 9, 9, 10, 10, 10]
+    kin = {"link_parent": parent, "geom_link": np.array(geom_link),
+           "link_names": ["palm"] + [f"l{i}" for i in range(1, 11)]}
+    moved = np.array([[0, 0, 0]] + [[-1.0, 0.05, 0]] * 8 + [[-0.5, -0.6, 0.6]] * 6)
+    fingers = np.array(geom_link) != 0
+    keep, out = _consensus_chains(kin, moved, fingers)
+    assert out == ["l9"]
+    assert keep.tolist() == [False] + [True] * 8 + [False] * 6
+    mean = moved[keep].mean(axis=0)
+    assert mean / np.linalg.norm(mean) @ [-1, 0, 0] > 0.99  # the plain mean is 24 deg off
+    # with fewer than three chains there is no majority: nothing is left out
+    two = {**kin, "geom_link": np.array([0, 1, 2, 9, 10])}
+    keep, out = _consensus_chains(two, moved[[0, 1, 2, 9, 12]], np.array([False, True, True, True, True]))
+    assert out == [] and keep.all() == False and keep[1:].all()  # noqa: E712
+
+
 def _distance_to_link_surface(hand, link, point):
     best = np.inf
     for g in np.flatnonzero(hand.geom_link == link):
