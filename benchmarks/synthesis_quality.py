@@ -6,8 +6,9 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --objects builtin --validate              # + the three protocols
     python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
 
-The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--distinct-contacts``) set
-the matching fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default.
+The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--distinct-contacts``,
+``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``) set the matching fields of ``ForceClosure``,
+``Penetration`` and ``AnnealingConfig``; all are off by default.
 
 With ``--validate`` the grasps that pass the filter are validated under the three protocols of
 ``dgn-warp validate --protocol`` and printed side by side, as % of the kept grasps: ``dgn`` (DexGraspNet's
@@ -102,6 +103,12 @@ def main() -> None:
                     help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
     ap.add_argument("--distinct-contacts", action="store_true",
                     help="contacts drawn without replacement (AnnealingConfig.distinct_contacts)")
+    ap.add_argument("--refine-steps", type=int, default=0, metavar="K",
+                    help="K final gradient steps with the contacts held (AnnealingConfig.refine_steps)")
+    ap.add_argument("--refine-step-size", type=float, default=None, metavar="S",
+                    help="the refinement's step (AnnealingConfig.refine_step_size)")
+    ap.add_argument("--refine-distance-weight", type=float, default=1.0, metavar="F",
+                    help="factor on E_dis's weight during the refinement (AnnealingConfig.refine_distance_weight)")
     a = ap.parse_args()
 
     import numpy as np
@@ -121,10 +128,14 @@ def main() -> None:
     options = {ForceClosure: {"torque_radius": a.fc_torque_radius, "force_ratio": a.fc_force_ratio},
                Penetration: {"point_area": a.pen_point_area}}
     energy_terms = tuple(dataclasses.replace(t, **options.get(type(t), {})) for t in DEFAULT_TERMS)
+    refine = {"refine_steps": a.refine_steps, "refine_distance_weight": a.refine_distance_weight}
+    if a.refine_step_size is not None:
+        refine["refine_step_size"] = a.refine_step_size
+    annealing_config = AnnealingConfig(steps=a.steps, distinct_contacts=a.distinct_contacts, **refine)
     names = [n for item in a.objects.split(",") for n in GROUPS.get(item, (item,))]
     hand = load_hand("shadow", visuals=False)
     print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}   "
-          f"distinct contacts: {a.distinct_contacts}   terms: {energy_terms}")
+          f"distinct contacts: {a.distinct_contacts}   refine: {refine}   terms: {energy_terms}")
     head = (f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
             f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
     if a.validate:
@@ -135,7 +146,7 @@ def main() -> None:
             obj = load(name, folder)
             size = " x ".join(f"{100 * d:.1f}" for d in np.ptp(obj.vertices, axis=0))
             cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed,
-                                  annealing=AnnealingConfig(steps=a.steps, distinct_contacts=a.distinct_contacts),
+                                  annealing=annealing_config,
                                   terms=energy_terms)
             t = time.perf_counter()
             result = synthesize(hand, obj, cfg, device=a.device, progress=False)

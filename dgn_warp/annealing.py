@@ -45,6 +45,26 @@ class AnnealingConfig:
     # reference: with replacement most grasps on a thin plate end with a repeated contact (a 2-point pinch that
     # E_fc counts twice), but without it far fewer reach the filter (benchmarks/RESULTS.md)
     distinct_contacts: bool = False
+    # Final refinement: after the `steps` annealing steps, this many plain gradient steps on the same energy with the
+    # contacts held (no resampling) and every step taken (no Metropolis test). 0: off, as the reference. Late in
+    # the annealing the step size has decayed ~500x and most proposals redraw a contact and are rejected (the
+    # gradient step with them), so contacts left 2+ mm off the surface stay there (benchmarks/RESULTS.md).
+    refine_steps: int = 0
+    # [m] for the translation, [1] for the 6D rotation, [rad] for the joints: the refinement's step, in units of the
+    # RMS-normalized gradient as `step_size` (so about the distance each coordinate moves per step), constant
+    refine_step_size: float = 1.0e-4
+    # [1] factor on E_dis's weight in the refinement's gradient and in its choice of the best pose (1: the same
+    # energy); > 1 pulls the contacts onto the surface harder against the penetration term
+    refine_distance_weight: float = 1.0
+
+    def __post_init__(self):
+        if not (isinstance(self.refine_steps, int) and self.refine_steps >= 0):
+            raise ValueError(f"AnnealingConfig.refine_steps must be an int >= 0, got {self.refine_steps!r}")
+        if not self.refine_step_size > 0.0:
+            raise ValueError(f"AnnealingConfig.refine_step_size must be > 0, got {self.refine_step_size}")
+        if not self.refine_distance_weight >= 1.0:
+            raise ValueError(
+                f"AnnealingConfig.refine_distance_weight must be >= 1, got {self.refine_distance_weight}")
 
     def intervals(self) -> tuple[int, int]:
         s = self.step_interval or max(1, round(50 * self.steps / 6000))
@@ -79,6 +99,16 @@ class Annealer:
         self.step_counter = wp.zeros(1, dtype=int, device=dev)
         self.tape = wp.Tape()
         self._graph = None
+        self._refine_graph = None
+        if config.refine_steps > 0:
+            self.best_pose = wp.zeros((n, D), dtype=float, device=dev)  # lowest refinement energy seen
+            self.best_energy = wp.zeros(n, dtype=float, device=dev)
+            self.refine_energy = wp.zeros(n, dtype=float, device=dev)  # E + extra E_dis of the last evaluation
+            self._dis_name = "E_dis" if "E_dis" in energy.values else None
+            w_dis = next((t.weight for t in energy.terms if t.name == "E_dis"), 0.0)
+            # seeding dE/dE_dis with (factor - 1) w_dis adds that much E_dis to the differentiated energy
+            self._dis_extra = (config.refine_distance_weight - 1.0) * w_dis
+            self._dis_seed = wp.full(n, self._dis_extra, dtype=float, device=dev)
 
     def reset(self, pose: np.ndarray, contacts: np.ndarray, keys: GraspKeys) -> None:
         """Load initial poses (n, D), contact indices (n, n_contact) and the grasps' keys; evaluate the energy
@@ -95,13 +125,21 @@ class Annealer:
         wp.copy(self.current_energy, self.energy.energy)
         wp.copy(self.grad, self.pose_prop.grad)
 
-    def _evaluate_proposal(self) -> None:
+    def _evaluate_proposal(self, refining: bool = False) -> None:
         tape = self.tape
         tape.reset()
         with tape:
             e = self.energy.forward(self.pose_prop, self.contacts_prop, tape)
         tape.zero()
-        tape.backward(grads={e: self.energy.ones})
+        grads = {e: self.energy.ones}
+        if refining and self._dis_name is not None and self._dis_extra != 0.0:
+            grads[self.energy.values[self._dis_name]] = self._dis_seed
+        tape.backward(grads=grads)
+        if refining:
+            dis = self.energy.values[self._dis_name] if self._dis_name is not None else self.energy.ones
+            wp.launch(annealing_kernels.refinement_energy, dim=self.pose.shape[0], device=self.energy.device,
+                      inputs=[self._dis_extra if self._dis_name is not None else 0.0, e, dis],
+                      outputs=[self.refine_energy])
 
     def _launch_step(self) -> None:
         c, e, dev = self.config, self.energy, self.energy.device
@@ -133,6 +171,43 @@ class Annealer:
             wp.capture_launch(self._graph)
         else:
             self._launch_step()
+
+    def _launch_refine_step(self) -> None:
+        c, e, dev = self.config, self.energy, self.energy.device
+        n, D = self.pose.shape
+        # a constant step: decay 1 every step, and the counter (which the schedule reads) is not advanced
+        wp.launch(annealing_kernels.rmsprop_proposal, dim=(n, D), device=dev,
+                  inputs=[e.hand.joint_lower, e.hand.joint_upper, c.refine_step_size, 1.0, 1, c.rmsprop_mu,
+                          c.project_joint_limits, self.pose, self.grad, self.step_counter],
+                  outputs=[self.ema, self.pose_prop])
+        self._evaluate_proposal(refining=True)
+        wp.launch(annealing_kernels.refine_take, dim=n, device=dev,
+                  inputs=[e.energy, self.refine_energy, self.pose_prop, self.pose_prop.grad],
+                  outputs=[self.current_energy, self.pose, self.grad, self.best_energy, self.best_pose])
+
+    def refine(self) -> None:
+        """The final refinement (``config.refine_steps`` steps, see AnnealingConfig): gradient steps from the
+        accepted poses with their contacts held, every step taken; the pose of each grasp's lowest refinement
+        energy (the accepted pose included) ends in ``pose``. On CUDA one step is captured and replayed."""
+        steps = self.config.refine_steps
+        if steps == 0:
+            return
+        wp.copy(self.pose_prop, self.pose)
+        wp.copy(self.contacts_prop, self.contacts)
+        self._evaluate_proposal(refining=True)  # the refinement's gradient at the accepted pose
+        wp.copy(self.grad, self.pose_prop.grad)
+        wp.copy(self.best_energy, self.refine_energy)
+        wp.copy(self.best_pose, self.pose)
+        for _ in range(steps):
+            if self.energy.device.is_cuda:
+                if self._refine_graph is None:
+                    with wp.ScopedCapture(device=self.energy.device) as cap:
+                        self._launch_refine_step()
+                    self._refine_graph = cap.graph
+                wp.capture_launch(self._refine_graph)
+            else:
+                self._launch_refine_step()
+        wp.copy(self.pose, self.best_pose)
 
     def final_evaluation(self) -> None:
         """Evaluate the accepted poses so the energy buffers hold their terms."""

@@ -145,6 +145,50 @@ def metropolis_accept(
 
 
 @wp.kernel
+def refinement_energy(
+    # Model:
+    extra: float,  # (factor - 1) * E_dis's weight (AnnealingConfig.refine_distance_weight)
+    # Inputs:
+    energy_in: wp.array[float],  # (n_grasp,) E
+    distance_in: wp.array[float],  # (n_grasp,) E_dis [m]
+    # Outputs:
+    refine_out: wp.array[float],  # (n_grasp,) E + extra * E_dis, the energy the refinement descends
+):
+    g = wp.tid()
+    refine_out[g] = energy_in[g] + extra * distance_in[g]
+
+
+@wp.kernel
+def refine_take(
+    # Inputs:
+    energy_prop_in: wp.array[float],  # (n_grasp,) E of the proposal
+    refine_prop_in: wp.array[float],  # (n_grasp,) the refinement energy of the proposal
+    pose_prop_in: wp.array2d[float],  # (n_grasp, D)
+    grad_prop_in: wp.array2d[float],  # (n_grasp, D) the refinement energy's gradient there
+    # Outputs:
+    energy_out: wp.array[float],  # (n_grasp,) current E, replaced
+    pose_out: wp.array2d[float],  # (n_grasp, D) replaced
+    grad_out: wp.array2d[float],  # (n_grasp, D) replaced
+    best_out: wp.array[float],  # (n_grasp,) lowest refinement energy so far, updated in place
+    best_pose_out: wp.array2d[float],  # (n_grasp, D) its pose, updated in place
+):
+    """One refinement step taken without a test (a NaN proposal excepted); the best pose is kept aside."""
+    g = wp.tid()
+    r = refine_prop_in[g]
+    if r != r:
+        return
+    energy_out[g] = energy_prop_in[g]
+    better = r < best_out[g]
+    if better:
+        best_out[g] = r
+    for d in range(pose_out.shape[1]):
+        pose_out[g, d] = pose_prop_in[g, d]
+        grad_out[g, d] = grad_prop_in[g, d]
+        if better:
+            best_pose_out[g, d] = pose_prop_in[g, d]
+
+
+@wp.kernel
 def advance(
     # Outputs:
     step_out: wp.array[int],  # (1,) the step counter, incremented in place

@@ -60,3 +60,54 @@ def test_synthesis_with_distinct_contacts_ends_with_distinct_contacts(shadow, de
     idx = result.contact_indices
     assert idx.shape == (8, 4)
     assert all(len(set(row)) == 4 for row in idx.tolist()), idx
+
+
+def _short_run(shadow, device, **refine):
+    """8 grasps on the box after 80 annealing steps (too few for the contacts to reach the surface), with the
+    refinement options ``refine`` (AnnealingConfig fields); the GraspSet and the final contact indices."""
+    from dgn_warp.annealing import AnnealingConfig
+    from dgn_warp.config import SynthesisConfig
+    from dgn_warp.objects import load_object
+    from dgn_warp.pipeline.synthesizer import synthesize
+
+    cfg = SynthesisConfig(num_grasps=8, seed=2, annealing=AnnealingConfig(steps=80, **refine))
+    result = synthesize(shadow, load_object("box", scale=0.1), cfg, device=device, progress=False)
+    return result.grasps, result.contact_indices
+
+
+def test_refinement_pulls_contacts_in_and_never_raises_the_energy(shadow, device):
+    """AnnealingConfig.refine_steps: the same annealed grasps (the refinement comes after the annealing), then
+    gradient steps with the contacts held. Each grasp's energy is no higher than without the refinement (the
+    lowest-energy pose is kept, the accepted one included), the contacts are the annealer's, and the contacts end
+    closer to the surface; weighting E_dis up pulls them closer still."""
+    before, idx_before = _short_run(shadow, device)
+    after, idx_after = _short_run(shadow, device, refine_steps=150, refine_step_size=2e-4)
+    np.testing.assert_array_equal(idx_after, idx_before)  # no resampling during the refinement
+    assert np.all(after.energy <= before.energy), (after.energy, before.energy)
+    assert np.mean(after.energy) < 0.9 * np.mean(before.energy), (after.energy, before.energy)
+    cd0, cd1 = before.contact_distance_max, after.contact_distance_max
+    assert np.mean(cd1) < 0.8 * np.mean(cd0), (cd0, cd1)
+    weighted, _ = _short_run(shadow, device, refine_steps=150, refine_step_size=2e-4, refine_distance_weight=10.0)
+    assert np.mean(weighted.contact_distance_max) < np.mean(cd1), (weighted.contact_distance_max, cd1)
+
+
+def test_refinement_off_leaves_the_run_bit_identical(shadow, device):
+    """refine_steps=0 (the default) runs no refinement, whatever its other fields say: the arrays equal those of a
+    plain AnnealingConfig bit for bit (the golden test pins the plain run itself)."""
+    plain, idx_plain = _short_run(shadow, device)
+    off, idx_off = _short_run(shadow, device, refine_steps=0, refine_step_size=5e-4, refine_distance_weight=10.0)
+    np.testing.assert_array_equal(idx_off, idx_plain)
+    for name in ("root_position", "root_orientation", "joint_positions", "energy", "contact_distance_max",
+                 "max_penetration", "passed_filter"):
+        np.testing.assert_array_equal(getattr(off, name), getattr(plain, name), err_msg=name)
+
+
+def test_refinement_fields_are_checked():
+    import pytest
+
+    from dgn_warp.annealing import AnnealingConfig
+
+    for bad in ({"refine_steps": -1}, {"refine_steps": 2.5}, {"refine_step_size": 0.0},
+                {"refine_distance_weight": 0.5}):
+        with pytest.raises(ValueError):
+            AnnealingConfig(**bad)

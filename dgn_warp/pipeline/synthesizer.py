@@ -48,11 +48,12 @@ class SynthesisResult:
 
 
 def memory_per_grasp(hand_arrays: HandArrays, obj_arrays: ObjectArrays, n_contact: int = 4,
-                     terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> int:
-    """Device bytes one grasp needs in a batch (energy and optimizer buffers, gradients included)."""
+                     terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS, annealing: AnnealingConfig | None = None) -> int:
+    """Device bytes one grasp needs in a batch (energy and optimizer buffers, gradients included); ``annealing``
+    (default: AnnealingConfig() with ``n_contact``) decides the optimizer's buffers, the refinement's among them."""
     probe = 8
     energy = GraspEnergy(hand_arrays, obj_arrays, probe, n_contact, terms)
-    opt = Annealer(energy, AnnealingConfig())
+    opt = Annealer(energy, annealing or AnnealingConfig(n_contact=n_contact))
     total = 0
     for v in (*energy.device_arrays(), *vars(opt).values()):
         if isinstance(v, wp.array) and v.shape and v.shape[0] == probe:
@@ -96,7 +97,7 @@ class Synthesizer:
         self.anchors = PalmAnchors.build(obj, n_total,
                                          seed=job_stream_seed(self.job, Stream.PALM_ANCHORS), config=config.init)
         self.bytes_per_grasp = memory_per_grasp(self.hand_arrays, self.object_arrays, config.annealing.n_contact,
-                                                config.terms)
+                                                config.terms, config.annealing)
         self.batch_size = int(config.batch_size or auto_batch_size(n_total, self.bytes_per_grasp, device))
         self._optimizers: dict[int, Annealer] = {}  # batch size -> its energy and optimizer buffers (and graph)
         self._setup_seconds = time.perf_counter() - t0  # the memory probe included: its first launch may be slow
@@ -139,6 +140,7 @@ class Synthesizer:
                         e = opt.current_energy.numpy()
                         bar.set_postfix_str(f"E={np.nanmean(e):.3f} accept={acc.mean():.0%}", refresh=False)
                         bar.update((s + 1) - bar.n)
+            opt.refine()  # AnnealingConfig.refine_steps; nothing when 0
             wp.synchronize_device(device)
             t_opt += time.perf_counter() - t
             t = time.perf_counter()
