@@ -161,16 +161,20 @@ class Annealer:
                   outputs=[self.current_energy, self.pose, self.grad, self.contacts, self.accepted])
         wp.launch(annealing_kernels.advance, dim=1, device=dev, outputs=[self.step_counter])
 
+    def _run_captured(self, graph_attr: str, launch) -> None:
+        """Run ``launch``; on CUDA its first run is captured into the graph held in ``graph_attr`` and replayed."""
+        if not self.energy.device.is_cuda:
+            launch()
+            return
+        if getattr(self, graph_attr) is None:
+            with wp.ScopedCapture(device=self.energy.device) as cap:
+                launch()
+            setattr(self, graph_attr, cap.graph)
+        wp.capture_launch(getattr(self, graph_attr))
+
     def step(self) -> None:
         """One optimizer step. On CUDA the first call captures a graph that later calls replay."""
-        if self.energy.device.is_cuda:
-            if self._graph is None:
-                with wp.ScopedCapture(device=self.energy.device) as cap:
-                    self._launch_step()
-                self._graph = cap.graph
-            wp.capture_launch(self._graph)
-        else:
-            self._launch_step()
+        self._run_captured("_graph", self._launch_step)
 
     def _launch_refine_step(self) -> None:
         c, e, dev = self.config, self.energy, self.energy.device
@@ -199,14 +203,7 @@ class Annealer:
         wp.copy(self.best_energy, self.refine_energy)
         wp.copy(self.best_pose, self.pose)
         for _ in range(steps):
-            if self.energy.device.is_cuda:
-                if self._refine_graph is None:
-                    with wp.ScopedCapture(device=self.energy.device) as cap:
-                        self._launch_refine_step()
-                    self._refine_graph = cap.graph
-                wp.capture_launch(self._refine_graph)
-            else:
-                self._launch_refine_step()
+            self._run_captured("_refine_graph", self._launch_refine_step)
         wp.copy(self.pose, self.best_pose)
 
     def final_evaluation(self) -> None:
