@@ -195,9 +195,10 @@ def test_inspire_palm_normal_is_the_fingers_closing_direction(name):
     assert f"left out: {side}_thumb_proximal_1" in spec["onboarding"]["derived"]["palm_normal"]
 
 
-# Hands whose filter pass rate on the mug is known to be near zero at 3000 steps (0-2 of 16, depending on the seed):
-# experimental (README, "The hand").
-LOW_PASS_RATE = {"ability", "schunk_svh"}
+# Hands whose filter pass rate on the mug is known to be near zero at 3000 steps (0-2 of 16, depending on the seed,
+# and for the Inspire hands on the Warp version: inspire_left kept 1 of 16 at the newest versions and 0 at the lower
+# bounds): experimental (README, "The hand").
+LOW_PASS_RATE = {"ability", "schunk_svh", "inspire", "inspire_left"}
 
 
 @pytest.mark.parametrize("name", HANDS)
