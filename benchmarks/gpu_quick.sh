@@ -36,8 +36,11 @@ case ${1:-} in
     timeout "${CUDA_LIMIT:-200}" python3 -P benchmarks/synthesis_throughput.py --device cuda \
       --batches 1024,4096,16384,65536 --steps 50 --warmup 100 --no-cold > "$OUT/cuda_tp.txt" 2>&1
     echo "cuda rc=$?" >> "$OUT/cuda_tp.txt"
-    timeout "${TEST_LIMIT:-120}" python3 -P -m pytest -q -p no:cacheprovider tests/test_energy.py \
-      tests/test_energy_terms.py tests/test_annealing.py -k cuda > "$OUT/cuda_tests.txt" 2>&1
+    # --continue-on-collection-errors: a file that imports something not packed here (Newton, pxr) must not stop
+    # the others from running
+    timeout "${TEST_LIMIT:-150}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
+      tests/test_energy.py tests/test_energy_terms.py tests/test_annealing.py tests/test_initialization.py \
+      tests/test_synthesis.py -k cuda > "$OUT/cuda_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
     wait
     cat "$OUT"/*.txt ;;

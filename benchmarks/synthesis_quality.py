@@ -109,6 +109,9 @@ def main() -> None:
                     help="the refinement's step (AnnealingConfig.refine_step_size)")
     ap.add_argument("--refine-distance-weight", type=float, default=1.0, metavar="F",
                     help="factor on E_dis's weight during the refinement (AnnealingConfig.refine_distance_weight)")
+    ap.add_argument("--pinch-roll", type=float, default=0.0, metavar="F",
+                    help="share of grasps rolled so that thumb and fingers oppose across the object's thinnest "
+                         "extent (InitConfig.pinch_roll)")
     a = ap.parse_args()
 
     import numpy as np
@@ -118,6 +121,7 @@ def main() -> None:
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.hands import load_hand
+    from dgn_warp.initialization import InitConfig
     from dgn_warp.metrics import failure_breakdown
     from dgn_warp.pipeline.synthesizer import synthesize
 
@@ -135,7 +139,7 @@ def main() -> None:
     names = [n for item in a.objects.split(",") for n in GROUPS.get(item, (item,))]
     hand = load_hand("shadow", visuals=False)
     print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}   "
-          f"distinct contacts: {a.distinct_contacts}   refine: {refine}   terms: {energy_terms}")
+          f"distinct contacts: {a.distinct_contacts}   refine: {refine}   pinch roll: {a.pinch_roll}   terms: {energy_terms}")
     head = (f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
             f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
     if a.validate:
@@ -145,7 +149,7 @@ def main() -> None:
         for name in names:
             obj = load(name, folder)
             size = " x ".join(f"{100 * d:.1f}" for d in np.ptp(obj.vertices, axis=0))
-            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed,
+            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, init=InitConfig(pinch_roll=a.pinch_roll),
                                   annealing=annealing_config,
                                   terms=energy_terms)
             t = time.perf_counter()

@@ -39,6 +39,18 @@ class InitConfig:
     cone_half_angle: float = math.pi / 6  # [rad] jitter of the approach direction about the inward hull normal
     joint_jitter: float = 0.1  # truncated-normal sigma as a fraction of each joint's range
     hull_samples: int = 4000  # samples of the inflated hull the palm anchors are drawn from (and their period)
+    # share of grasps whose roll about the approach lays the hand's finger-width axis (the thumb's side to the
+    # little finger's) along the object's thinnest extent across the approach, so that the thumb and the fingers
+    # oppose across it (a pinch across a plate, a rod); the rest roll uniformly, as the reference's do. 0 = the
+    # reference's rule. Measured in benchmarks/RESULTS.md (issue 13): it passes more plate grasps, but no more hold.
+    pinch_roll: float = 0.0
+    pinch_roll_jitter: float = math.pi / 12  # [rad] half-width of the uniform jitter about that roll
+
+    def __post_init__(self):
+        if not 0.0 <= self.pinch_roll <= 1.0:
+            raise ValueError(f"InitConfig.pinch_roll must lie in [0, 1], got {self.pinch_roll}")
+        if not 0.0 <= self.pinch_roll_jitter <= math.pi:
+            raise ValueError(f"InitConfig.pinch_roll_jitter must lie in [0, pi] rad, got {self.pinch_roll_jitter}")
 
 
 def hand_reach(hand: HandModel) -> float:
@@ -127,6 +139,7 @@ class PalmAnchors:
     points: np.ndarray  # (K, 3) float64 [m], K = min(needed, hull_samples)
     normals: np.ndarray  # (K, 3) float64, outward unit normals of the hull faces the points lie on
     hull_samples: int  # the period of the anchor sequence
+    extent: np.ndarray | None = None  # (3, 3) float64 [m^2] covariance of the hull's surface: its long axes
 
     @classmethod
     def build(cls, obj, count: int, *, seed: int, config: InitConfig = InitConfig()) -> "PalmAnchors":
@@ -154,7 +167,9 @@ class PalmAnchors:
             normals = np.concatenate([normals, u])
         start = int(start_rng.integers(len(points)))
         order = farthest_point_order(points + r * normals, min(count, m), start=start)
-        return cls(points=points[order], normals=normals[order], hull_samples=m)
+        face_points = np.asarray(samples, dtype=np.float64)
+        extent = np.cov((face_points - face_points.mean(axis=0)).T) if len(face_points) > 3 else np.eye(3)
+        return cls(points=points[order], normals=normals[order], hull_samples=m, extent=extent)
 
     def take(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Anchor points (n, 3) and outward normals (n, 3) of the grasps with these indices."""
@@ -162,6 +177,36 @@ class PalmAnchors:
         if k.size and k.max() >= len(self.points):
             raise ValueError(f"anchors were built for {len(self.points)} grasps, grasp {int(k.max())} asked for")
         return self.points[k], self.normals[k]
+
+
+def finger_width_axis(hand: HandModel) -> np.ndarray:
+    """(3,) unit axis in the root frame across the fingers: perpendicular to the palm normal and to the direction
+    from the palm centre to the canonical pose's finger contact candidates (the fingers' length)."""
+    R, p = link_transforms(hand, hand.canonical_joints)
+    on_fingers = hand.contact_link != 0
+    links = hand.contact_link[on_fingers]
+    pts = np.einsum("kij,kj->ki", R[links], hand.contact_point[on_fingers]) + p[links]
+    n = hand.palm_normal / np.linalg.norm(hand.palm_normal)
+    length = pts.mean(axis=0) - hand.palm_center
+    length -= (length @ n) * n
+    width = np.cross(n, length)
+    return width / max(float(np.linalg.norm(width)), 1e-12)
+
+
+def _pinch_roll(hand, anchors, approach, R, keys, config, angle):
+    """Roll angles (n,) [rad] about ``approach`` (n, 3): for a ``config.pinch_roll`` share of the grasps, the one
+    taking the hand's width axis (after ``R`` (n, 3, 3)) onto the object's thinnest extent across the approach,
+    either way round, jittered; ``angle`` (n,) for the rest."""
+    if anchors.extent is None:
+        raise ValueError("InitConfig.pinch_roll needs PalmAnchors built by PalmAnchors.build (no extent given)")
+    v = keys.uniform(Stream.INITIAL_ROLL, 3)
+    across = np.eye(3)[None] - approach[:, :, None] * approach[:, None, :]  # projectors onto the plane across
+    _, vecs = np.linalg.eigh(across @ anchors.extent[None] @ across)
+    target = vecs[:, :, 1]  # ascending: 0 is the approach itself (projected out), 1 the thinnest extent across it
+    width = np.einsum("nij,j->ni", R, finger_width_axis(hand))
+    phi = np.arctan2(np.einsum("ni,ni->n", approach, np.cross(width, target)), np.einsum("ni,ni->n", width, target))
+    aligned = phi + np.pi * (v[:, 1] < 0.5) + config.pinch_roll_jitter * (2 * v[:, 2] - 1)
+    return np.where(v[:, 0] < config.pinch_roll, aligned, angle)
 
 
 def initial_poses(hand: HandModel, anchors: PalmAnchors, keys: GraspKeys,
@@ -183,8 +228,10 @@ def initial_poses(hand: HandModel, anchors: PalmAnchors, keys: GraspKeys,
     approach = np.einsum("nij,nj->ni", _axis_angle(perp, theta), -normal)
 
     R = _rotation_aligning(hand.palm_normal, approach)
-    roll = _axis_angle(approach, u[:, 1] * (2 * np.pi))
-    R = roll @ R
+    angle = u[:, 1] * (2 * np.pi)
+    if config.pinch_roll > 0:
+        angle = _pinch_roll(hand, anchors, approach, R, keys, config, angle)
+    R = _axis_angle(approach, angle) @ R
 
     gap = config.backoff[0] + u[:, 2] * (config.backoff[1] - config.backoff[0])
     back = hand_reach(hand) + gap

@@ -86,6 +86,27 @@ class OnboardConfig:
     # [rad] (joint, angle) pairs that replace the rule's canonical angle (e.g. to oppose a thumb)
     pose_overrides: tuple[tuple[str, float], ...] = ()
 
+    def __post_init__(self):
+        # checked here, not only in the CLI, so that a library caller gets the same one-line error
+        ranges = {  # field: (low, high), both inclusive
+            "open_fraction": (0.0, 1.0), "symmetric_tolerance": (0.0, 1.0), "facing_cos": (-1.0, 1.0),
+            "grasp_center_offset": (0.0, 1.0), "sphere_pair_margin": (0.0, 0.1), "mimic_tolerance": (0.0, 1.0),
+            "fit_overlap_tolerance": (0.0, 0.01),
+        }
+        for name, (lo, hi) in ranges.items():
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and lo <= value <= hi):
+                raise ValueError(f"OnboardConfig.{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
+        for name in ("normal_probe", "min_sphere_radius"):
+            if not (isinstance(getattr(self, name), (int, float)) and getattr(self, name) > 0):
+                raise ValueError(f"OnboardConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("num_contacts", "max_fit_parts"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"OnboardConfig.{name} must be an int >= 1, got {value!r}")
+        if not isinstance(self.fit_shape, FitShape):
+            raise ValueError(f"OnboardConfig.fit_shape must be a FitShape, got {self.fit_shape!r}")
+
 
 # --- fitting primitives to meshes ----------------------------------------------------------------------------
 

@@ -43,18 +43,32 @@ def rmsprop_proposal(
 
 
 @wp.func
-def held_by_other(proposal: wp.array2d[int], current: wp.array2d[int], g: int, i: int, c: int) -> bool:
-    """Whether candidate ``c`` is held by a contact of grasp ``g`` other than slot ``i``: slots before ``i`` as
-    already proposed this step, slots after it as they currently are."""
-    held = bool(False)
-    for j in range(current.shape[1]):
-        if j < i:
-            if proposal[g, j] == c:
-                held = True
-        elif j > i:
-            if current[g, j] == c:
-                held = True
-    return held
+def seen_by_slot(proposal: wp.array2d[int], current: wp.array2d[int], g: int, i: int, j: int) -> int:
+    """Candidate held by slot ``j`` as slot ``i`` sees it: slots before ``i`` as already proposed this step, slots
+    after it as they currently are; -1 for ``i`` itself."""
+    v = int(-1)
+    if j < i:
+        v = proposal[g, j]
+    elif j > i:
+        v = current[g, j]
+    return v
+
+
+@wp.func
+def held_up_to(proposal: wp.array2d[int], current: wp.array2d[int], g: int, i: int, k: int) -> int:
+    """How many distinct candidates ``<= k`` the grasp's slots other than ``i`` hold."""
+    n = current.shape[1]
+    count = int(0)
+    for j in range(n):
+        v = seen_by_slot(proposal, current, g, i, j)
+        if v >= 0 and v <= k:
+            first = bool(True)
+            for j2 in range(j):
+                if seen_by_slot(proposal, current, g, i, j2) == v:
+                    first = False
+            if first:
+                count += 1
+    return count
 
 
 @wp.kernel
@@ -88,17 +102,14 @@ def resample_contacts(
         k = contacts_in[g, i]
         if wp.randf(state) < p:
             if distinct:
-                free = int(0)
-                for c in range(num_candidates):
-                    if not held_by_other(proposal_out, contacts_in, g, i, c):
-                        free += 1
+                # the r-th free candidate in index order, found without scanning the candidates: it is the least
+                # k with k = r + (held candidates <= k), which iterating from k = r reaches in at most n rounds
+                free = num_candidates - held_up_to(proposal_out, contacts_in, g, i, num_candidates - 1)
                 if free > 0:
-                    r = int(wp.randi(state, 0, free))  # the r-th free candidate, in index order
-                    for c in range(num_candidates):
-                        if not held_by_other(proposal_out, contacts_in, g, i, c):
-                            if r == 0:
-                                k = c
-                            r -= 1
+                    r = int(wp.randi(state, 0, free))
+                    k = r
+                    for _round in range(n):
+                        k = r + held_up_to(proposal_out, contacts_in, g, i, k)
             else:
                 k = int(wp.randi(state, 0, num_candidates))
         proposal_out[g, i] = k

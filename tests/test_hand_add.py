@@ -464,3 +464,16 @@ def test_hand_add_on_an_mjcf_matches_mujoco(tmp_path):
     np.testing.assert_allclose(hand.palm_normal, Rz @ [0, -1, 0], atol=1e-9)
     for k in range(len(hand.contact_link)):
         assert _distance_to_link_surface(hand, hand.contact_link[k], hand.contact_point[k]) < 1e-5
+
+
+@pytest.mark.parametrize("field, value", [
+    ("fit_overlap_tolerance", 0.02), ("fit_overlap_tolerance", -1e-4), ("max_fit_parts", 0), ("open_fraction", 1.5),
+    ("num_contacts", 2.5), ("facing_cos", 2.0), ("min_sphere_radius", 0.0), ("fit_shape", "box"),
+])
+def test_onboard_config_rejects_out_of_range_fields(field, value):
+    # a library caller gets the same check as the CLI's flags, naming the field
+    from dgn_warp.hands.onboard import OnboardConfig
+
+    with pytest.raises(ValueError, match=f"OnboardConfig.{field} "):
+        OnboardConfig(**{field: value})
+    OnboardConfig(**{field: getattr(OnboardConfig(), field)})  # the default itself is accepted

@@ -75,3 +75,43 @@ def test_inflated_hull_anchors_spread_approaches_over_directions():
         face_on[r] = float(np.mean(np.abs(a.normals @ thin) > math.cos(math.radians(30))))
     # the plate's hull is ~90 % faces by area; inflated by 0.2 m the faces' share of the surface is small
     assert face_on[0.0] > 0.6 and face_on[0.2] < 0.45, face_on
+
+
+def test_pinch_roll_lays_the_finger_width_axis_across_a_rod(shadow):
+    """``InitConfig.pinch_roll``: the rolled grasps' finger-width axis (thumb to little finger) lies along the rod's
+    thin extent across their approach, so thumb and fingers oppose across the rod; the share 0 leaves every pose as
+    it was, and only the roll changes."""
+    from types import SimpleNamespace
+
+    from dgn_warp.initialization import finger_width_axis
+
+    rod = trimesh.creation.cylinder(radius=0.0025, height=0.15)  # along z
+    obj = SimpleNamespace(vertices=np.asarray(rod.vertices))  # PalmAnchors.build reads only the vertices
+    n = 128
+    anchors = PalmAnchors.build(obj, n, seed=0)
+    keys = GraspKeys.of(0, np.arange(n))
+    w = finger_width_axis(shadow)
+    assert abs(w @ shadow.palm_normal) < 1e-9 and abs(np.linalg.norm(w) - 1) < 1e-9
+
+    def across(config):
+        root, R, joints = split_pose(initial_poses(shadow, anchors, keys, config))
+        approach = np.einsum("nij,j->ni", R, shadow.palm_normal)
+        thin = np.cross(approach, [0.0, 0.0, 1.0])  # the rod's thin extent across the approach
+        side = np.linalg.norm(thin, axis=1) > 0.9  # approaches at the rod's side, not its end caps
+        thin /= np.maximum(np.linalg.norm(thin, axis=1, keepdims=True), 1e-12)
+        return np.abs(np.sum(np.einsum("nij,j->ni", R, w) * thin, axis=1)), side, (root, joints)
+
+    plain, side, (_, joints0) = across(InitConfig())
+    rolled, side1, (_, joints1) = across(InitConfig(pinch_roll=1.0, pinch_roll_jitter=0.0))
+    np.testing.assert_array_equal(side, side1)
+    assert side.sum() > n // 4  # approaches spread over the sphere of directions (inflated hull)
+    # up to the surface sampling's tilt of the covariance's axes (about 1 deg) and float32 poses
+    assert rolled[side].min() > 0.995, rolled[side].min()
+    assert np.median(plain[side]) < 0.8  # uniform rolls: |cos| of a uniform angle has median 0.71
+    np.testing.assert_array_equal(joints0, joints1)
+    np.testing.assert_array_equal(initial_poses(shadow, anchors, keys, InitConfig(pinch_roll=0.0)),
+                                  initial_poses(shadow, anchors, keys))
+    half = across(InitConfig(pinch_roll=0.5, pinch_roll_jitter=0.0))[0]
+    assert 0.3 < np.mean(np.isclose(half, rolled, atol=1e-9)[side]) < 0.8
+    with pytest.raises(ValueError, match="pinch_roll"):
+        InitConfig(pinch_roll=1.5)
