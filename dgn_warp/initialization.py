@@ -167,8 +167,7 @@ class PalmAnchors:
             normals = np.concatenate([normals, u])
         start = int(start_rng.integers(len(points)))
         order = farthest_point_order(points + r * normals, min(count, m), start=start)
-        face_points = np.asarray(samples, dtype=np.float64)
-        extent = np.cov((face_points - face_points.mean(axis=0)).T) if len(face_points) > 3 else np.eye(3)
+        extent = np.cov(points[:n_face].T) if n_face > 3 else np.eye(3)  # the hull-surface samples alone
         return cls(points=points[order], normals=normals[order], hull_samples=m, extent=extent)
 
     def take(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

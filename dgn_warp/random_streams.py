@@ -33,7 +33,7 @@ class Stream(enum.IntEnum):
     INITIAL_CONTACTS = 4  # per grasp: the first contact indices
     CONTACT_RESAMPLING = 5  # per grasp, in the kernel: which contacts are redrawn at each step, and to what
     METROPOLIS = 6  # per grasp, in the kernel: the acceptance draw at each step
-    INITIAL_ROLL = 7  # per grasp: whether its roll follows the object's long axis, and which way round
+    INITIAL_ROLL = 7  # per grasp: whether InitConfig.pinch_roll rolls it, which way round, and its jitter
 
 
 def _mix(x: np.ndarray) -> np.ndarray:
