@@ -12,6 +12,8 @@ import dataclasses
 import numpy as np
 import warp as wp
 
+from dgn_warp.field_ranges import (DECAY, FRACTION, FRACTION_OR_NONE, NON_NEGATIVE_INT, POSITIVE, POSITIVE_INT,
+                                   POSITIVE_INT_OR_NONE, Range, check_fields, checked)
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.kernels import annealing as annealing_kernels
 from dgn_warp.pose import pose_dim
@@ -27,20 +29,23 @@ class AnnealingConfig:
     range of step sizes and temperatures as the reference's full schedule.
     """
 
-    steps: int = 6000
-    step_size: float = 0.005  # initial step, in units of the RMS-normalized gradient
-    step_decay: float = 0.95
-    step_interval: int | None = None  # steps between step-size decays; None -> 50 * steps / 6000
-    temperature: float = 18.0  # initial Metropolis temperature [energy units]
-    temperature_decay: float = 0.95
-    temperature_interval: int | None = None  # None -> 30 * steps / 6000
-    rmsprop_mu: float = 0.98  # weight of the newest squared gradient in the running mean (reference's value)
-    resample_probability: float = 0.5  # chance per step that each contact index is redrawn, at the start
+    steps: int = checked(6000, POSITIVE_INT)
+    step_size: float = checked(0.005, POSITIVE)  # initial step, in units of the RMS-normalized gradient
+    step_decay: float = checked(0.95, DECAY)  # (0, 1] per interval
+    # steps between step-size decays; None -> 50 * steps / 6000
+    step_interval: int | None = checked(None, POSITIVE_INT_OR_NONE)
+    temperature: float = checked(18.0, POSITIVE)  # initial Metropolis temperature [energy units]
+    temperature_decay: float = checked(0.95, DECAY)  # (0, 1] per interval
+    temperature_interval: int | None = checked(None, POSITIVE_INT_OR_NONE)  # None -> 30 * steps / 6000
+    # weight of the newest squared gradient in the running mean (reference's value)
+    rmsprop_mu: float = checked(0.98, DECAY)
+    # chance per step that each contact index is redrawn, at the start
+    resample_probability: float = checked(0.5, FRACTION)
     # ... at the last step, geometric in between; None keeps it constant, as the reference does. Late in a short
     # run a redrawn contact is almost always rejected, so lowering the rate lets accepted steps refine contacts.
-    resample_probability_end: float | None = 0.2
+    resample_probability_end: float | None = checked(0.2, FRACTION_OR_NONE)
     project_joint_limits: bool = True  # clamp proposed joint angles to their limits (the reference does not)
-    n_contact: int = 4
+    n_contact: int = checked(4, POSITIVE_INT)
     # draw a grasp's contacts without replacement, so they stay distinct candidates. Off by default, as the
     # reference: with replacement most grasps on a thin plate end with a repeated contact (a 2-point pinch that
     # E_fc counts twice), but without it far fewer reach the filter (benchmarks/RESULTS.md)
@@ -49,22 +54,16 @@ class AnnealingConfig:
     # contacts held (no resampling) and every step taken (no Metropolis test). 0: off, as the reference. Late in
     # the annealing the step size has decayed ~500x and most proposals redraw a contact and are rejected (the
     # gradient step with them), so contacts left 2+ mm off the surface stay there (benchmarks/RESULTS.md).
-    refine_steps: int = 0
+    refine_steps: int = checked(0, NON_NEGATIVE_INT)
     # [m] for the translation, [1] for the 6D rotation, [rad] for the joints: the refinement's step, in units of the
     # RMS-normalized gradient as `step_size` (so about the distance each coordinate moves per step), constant
-    refine_step_size: float = 1.0e-4
+    refine_step_size: float = checked(1.0e-4, POSITIVE)
     # [1] factor on E_dis's weight in the refinement's gradient and in its choice of the best pose (1: the same
     # energy); > 1 pulls the contacts onto the surface harder against the penetration term
-    refine_distance_weight: float = 1.0
+    refine_distance_weight: float = checked(1.0, Range(low=1))
 
     def __post_init__(self):
-        if not (isinstance(self.refine_steps, int) and self.refine_steps >= 0):
-            raise ValueError(f"AnnealingConfig.refine_steps must be an int >= 0, got {self.refine_steps!r}")
-        if not self.refine_step_size > 0.0:
-            raise ValueError(f"AnnealingConfig.refine_step_size must be > 0, got {self.refine_step_size}")
-        if not self.refine_distance_weight >= 1.0:
-            raise ValueError(
-                f"AnnealingConfig.refine_distance_weight must be >= 1, got {self.refine_distance_weight}")
+        check_fields(self)  # each field's own range, declared with it (dgn_warp.field_ranges)
 
     def intervals(self) -> tuple[int, int]:
         s = self.step_interval or max(1, round(50 * self.steps / 6000))

@@ -11,11 +11,15 @@ import math
 
 import numpy as np
 
+from dgn_warp.field_ranges import FRACTION, NON_NEGATIVE, POSITIVE_INT, Range, check_fields, checked
 from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
 from dgn_warp.pose import pose_vectors
 from dgn_warp.random_streams import GraspKeys, Stream
 from dgn_warp.sampling import farthest_point_order
+
+
+HALF_TURN = Range(low=0, high=math.pi, rule="in [0, pi] rad")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -35,22 +39,28 @@ class InitConfig:
     # object's two faces hold nearly all of its hull's area. On a 3 mm plate 83 % of 64 bare-hull anchors face a
     # face (within 45 deg), 39 % inflated by 0.2 m (29 % for uniform directions), and the rim gets the rest.
     # 0 spreads them over the hull itself.
-    hull_inflation: float = 0.2
-    cone_half_angle: float = math.pi / 6  # [rad] jitter of the approach direction about the inward hull normal
-    joint_jitter: float = 0.1  # truncated-normal sigma as a fraction of each joint's range
-    hull_samples: int = 4000  # samples of the inflated hull the palm anchors are drawn from (and their period)
+    hull_inflation: float = checked(0.2, NON_NEGATIVE)
+    # [rad] jitter of the approach direction about the inward hull normal
+    cone_half_angle: float = checked(math.pi / 6, HALF_TURN)
+    joint_jitter: float = checked(0.1, NON_NEGATIVE)  # truncated-normal sigma as a fraction of each joint's range
+    # samples of the inflated hull the palm anchors are drawn from (and their period)
+    hull_samples: int = checked(4000, POSITIVE_INT)
     # share of grasps whose roll about the approach lays the hand's finger-width axis (the thumb's side to the
     # little finger's) along the object's thinnest extent across the approach, so that the thumb and the fingers
     # oppose across it (a pinch across a plate, a rod); the rest roll uniformly, as the reference's do. 0 = the
     # reference's rule. Measured in benchmarks/RESULTS.md (issue 13): it passes more plate grasps, but no more hold.
-    pinch_roll: float = 0.0
-    pinch_roll_jitter: float = math.pi / 12  # [rad] half-width of the uniform jitter about that roll
+    pinch_roll: float = checked(0.0, FRACTION)
+    # [rad] half-width of the uniform jitter about that roll
+    pinch_roll_jitter: float = checked(math.pi / 12, HALF_TURN)
 
     def __post_init__(self):
-        if not 0.0 <= self.pinch_roll <= 1.0:
-            raise ValueError(f"InitConfig.pinch_roll must lie in [0, 1], got {self.pinch_roll}")
-        if not 0.0 <= self.pinch_roll_jitter <= math.pi:
-            raise ValueError(f"InitConfig.pinch_roll_jitter must lie in [0, pi] rad, got {self.pinch_roll_jitter}")
+        check_fields(self)  # each field's own range, declared with it (dgn_warp.field_ranges)
+        b = self.backoff
+        if isinstance(b, list):  # as read from JSON
+            b = tuple(b)
+            object.__setattr__(self, "backoff", b)
+        if not (isinstance(b, tuple) and len(b) == 2 and all(NON_NEGATIVE.allows(v) for v in b) and b[0] <= b[1]):
+            raise ValueError(f"InitConfig.backoff must be a (low, high) pair with 0 <= low <= high [m], got {b!r}")
 
 
 def hand_reach(hand: HandModel) -> float:

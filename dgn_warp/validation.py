@@ -73,11 +73,11 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
-import numbers
 
 import warp as wp
 
+from dgn_warp.field_ranges import (NON_NEGATIVE, NON_NEGATIVE_INT, POSITIVE, POSITIVE_INT, POSITIVE_INT_OR_NONE,
+                                   POSITIVE_OR_NONE, check_fields, checked)
 from dgn_warp.validation_scene import SceneParams
 
 
@@ -111,40 +111,6 @@ class ValidationProtocol(enum.Enum):
         return "sim_success" if self is ValidationProtocol.DEXGRASPNET else "sim_success_strict"
 
 
-@dataclasses.dataclass(frozen=True)
-class _Range:
-    """The values a ValidationConfig field takes: finite numbers above ``low`` (from ``low`` when ``inclusive``),
-    integers only when ``integer``, and None when ``optional``. Declared next to each field with ``_checked``, so
-    no list of field names has to be kept in step with the fields."""
-
-    rule: str  # the error message's words
-    low: float
-    inclusive: bool
-    integer: bool = False
-    optional: bool = False
-
-    def check(self, what: str, v) -> None:
-        if v is None and self.optional:
-            return
-        ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
-        ok = ok and (v >= self.low if self.inclusive else v > self.low) and (not self.integer or int(v) == v)
-        if not ok:
-            raise ValueError(f"{what} must be {self.rule}, got {v!r}")
-
-
-_POSITIVE_INT = _Range("a positive integer", 1, True, integer=True)
-_NON_NEGATIVE_INT = _Range("a non-negative integer", 0, True, integer=True)
-_POSITIVE = _Range("positive", 0, False)
-_NON_NEGATIVE = _Range("non-negative", 0, True)
-_POSITIVE_OR_NONE = _Range("positive or None", 0, False, optional=True)
-_POSITIVE_INT_OR_NONE = _Range("a positive integer or None", 1, True, integer=True, optional=True)
-
-
-def _checked(default, allowed: _Range):
-    """A dataclass field with this default, whose values ``allowed`` checks in ``__post_init__``."""
-    return dataclasses.field(default=default, metadata={"allowed": allowed})
-
-
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ValidationConfig:
     """Validation settings. Defaults follow the reference protocol (see the module docstring).
@@ -152,53 +118,50 @@ class ValidationConfig:
     Units: lengths [m], times [s], angles [deg] unless named ``_rad``, densities [kg/m³].
     """
 
-    steps: int = _checked(100, _POSITIVE_INT)  # simulation steps per gravity direction
-    dt: float = _checked(1.0 / 60.0, _POSITIVE)  # [s] step length
-    substeps: int = _checked(2, _POSITIVE_INT)  # solver substeps per step (the reference: 2); XPBD wants more (~8)
-    gravity: float = _checked(9.8, _NON_NEGATIVE)  # [m/s²] magnitude, applied along each of the 6 axis directions in turn
-    kp: float = _checked(1000.0, _POSITIVE)  # [N m/rad] joint PD stiffness
-    kd: float = _checked(20.0, _POSITIVE)  # [N m s/rad] joint PD damping (see the module docstring for the stability bound)
-    armature: float = _checked(1.0e-2, _NON_NEGATIVE)  # [kg m²] joint armature (reflected rotor inertia); see the module docstring
-    effort_limit: float = _checked(1.0, _POSITIVE)  # [N m] joint drive torque limit (the Shadow Hand MJCF: 0.7-2.4 N m)
-    contact_time_constant: float = _checked(0.02, _POSITIVE)  # [s] MuJoCo contact solref time constant (damping ratio 1)
-    density: float = _checked(500.0, _POSITIVE)  # [kg/m³] object density
-    hand_density: float = _checked(1000.0, _POSITIVE)  # [kg/m³] density of the hand's collision primitives (finger link masses)
-    friction: float = _checked(3.0, _NON_NEGATIVE)  # Coulomb friction coefficient of hand and object shapes
-    contact_gap: float = _checked(0.005, _NON_NEGATIVE)  # [m] contact detection distance (no force before touching)
-    squeeze_depth: float = _checked(0.001, _NON_NEGATIVE)  # [m] pre-squeeze: how far contacting links are pushed into the object
-    settle_steps: int = _checked(10, _NON_NEGATIVE_INT)  # gravity-free steps before the test: the targets ramp to the squeeze over the first half
-    contact_threshold: float = _checked(0.001, _NON_NEGATIVE)  # [m] pre-squeeze: a link within this distance of the object is contacting
-    touch_distance: float = _checked(0.002, _POSITIVE)  # [m] end-of-run contact check: the object still touches the hand
-    max_displacement: float = _checked(0.02, _POSITIVE)  # [m] strict criterion: centre-of-mass travel relative to the palm
-    max_rotation_deg: float = _checked(15.0, _POSITIVE)  # [deg] strict criterion: rotation relative to the palm
-    max_penetration: float = _checked(0.001, _NON_NEGATIVE)  # [m] both criteria: max penetration depth
+    steps: int = checked(100, POSITIVE_INT)  # simulation steps per gravity direction
+    dt: float = checked(1.0 / 60.0, POSITIVE)  # [s] step length
+    substeps: int = checked(2, POSITIVE_INT)  # solver substeps per step (the reference: 2); XPBD wants more (~8)
+    gravity: float = checked(9.8, NON_NEGATIVE)  # [m/s²] magnitude, applied along each of the 6 axis directions in turn
+    kp: float = checked(1000.0, POSITIVE)  # [N m/rad] joint PD stiffness
+    kd: float = checked(20.0, POSITIVE)  # [N m s/rad] joint PD damping (see the module docstring for the stability bound)
+    armature: float = checked(1.0e-2, NON_NEGATIVE)  # [kg m²] joint armature (reflected rotor inertia); see the module docstring
+    effort_limit: float = checked(1.0, POSITIVE)  # [N m] joint drive torque limit (the Shadow Hand MJCF: 0.7-2.4 N m)
+    contact_time_constant: float = checked(0.02, POSITIVE)  # [s] MuJoCo contact solref time constant (damping ratio 1)
+    density: float = checked(500.0, POSITIVE)  # [kg/m³] object density
+    hand_density: float = checked(1000.0, POSITIVE)  # [kg/m³] density of the hand's collision primitives (finger link masses)
+    friction: float = checked(3.0, NON_NEGATIVE)  # Coulomb friction coefficient of hand and object shapes
+    contact_gap: float = checked(0.005, NON_NEGATIVE)  # [m] contact detection distance (no force before touching)
+    squeeze_depth: float = checked(0.001, NON_NEGATIVE)  # [m] pre-squeeze: how far contacting links are pushed into the object
+    settle_steps: int = checked(10, NON_NEGATIVE_INT)  # gravity-free steps before the test: the targets ramp to the squeeze over the first half
+    contact_threshold: float = checked(0.001, NON_NEGATIVE)  # [m] pre-squeeze: a link within this distance of the object is contacting
+    touch_distance: float = checked(0.002, POSITIVE)  # [m] end-of-run contact check: the object still touches the hand
+    max_displacement: float = checked(0.02, POSITIVE)  # [m] strict criterion: centre-of-mass travel relative to the palm
+    max_rotation_deg: float = checked(15.0, POSITIVE)  # [deg] strict criterion: rotation relative to the palm
+    max_penetration: float = checked(0.001, NON_NEGATIVE)  # [m] both criteria: max penetration depth
     simulate_penetrating: bool = False  # also simulate grasps that already fail the penetration test
-    surface_points: int = _checked(2000, _POSITIVE_INT)  # object surface samples for the penetration depth (the reference: 2000)
-    sample_spacing: float = _checked(0.003, _POSITIVE)  # [m] spacing of the hand collision-surface samples (pre-squeeze, contact check)
-    coacd_threshold: float = _checked(0.08, _POSITIVE)  # CoACD concavity threshold of the object's collision parts
-    coacd_max_parts: int = _checked(16, _POSITIVE_INT)  # at most this many convex parts
+    surface_points: int = checked(2000, POSITIVE_INT)  # object surface samples for the penetration depth (the reference: 2000)
+    sample_spacing: float = checked(0.003, POSITIVE)  # [m] spacing of the hand collision-surface samples (pre-squeeze, contact check)
+    coacd_threshold: float = checked(0.08, POSITIVE)  # CoACD concavity threshold of the object's collision parts
+    coacd_max_parts: int = checked(16, POSITIVE_INT)  # at most this many convex parts
     solver: ValidationSolver = ValidationSolver.AUTO
-    worlds_per_batch: int | None = _checked(None, _POSITIVE_INT_OR_NONE)  # most worlds per model (many-world solvers); None: 6 * 256 CUDA, 6 * 64 CPU
-    auto_cpu_batch_threshold: int = _checked(16, _POSITIVE_INT)  # AUTO on a CPU: MUJOCO_WARP from this many simulated grasps, else MUJOCO_CPU
+    worlds_per_batch: int | None = checked(None, POSITIVE_INT_OR_NONE)  # most worlds per model (many-world solvers); None: 6 * 256 CUDA, 6 * 64 CPU
+    auto_cpu_batch_threshold: int = checked(16, POSITIVE_INT)  # AUTO on a CPU: MUJOCO_WARP from this many simulated grasps, else MUJOCO_CPU
     mujoco_cone: str = "elliptic"  # MuJoCo friction cone: "elliptic" or "pyramidal"
-    mujoco_impratio: float = _checked(10.0, _POSITIVE)  # MuJoCo frictional-to-normal impedance ratio (>1: stiffer, less slip)
-    mujoco_iterations: int = _checked(50, _POSITIVE_INT)  # MuJoCo solver iterations per substep
-    mujoco_ls_iterations: int = _checked(50, _POSITIVE_INT)  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
-    xpbd_iterations: int = _checked(8, _POSITIVE_INT)  # XPBD iterations per substep
+    mujoco_impratio: float = checked(10.0, POSITIVE)  # MuJoCo frictional-to-normal impedance ratio (>1: stiffer, less slip)
+    mujoco_iterations: int = checked(50, POSITIVE_INT)  # MuJoCo solver iterations per substep
+    mujoco_ls_iterations: int = checked(50, POSITIVE_INT)  # MuJoCo line-search iterations (fewer: mujoco_warp warns of the limit)
+    xpbd_iterations: int = checked(8, POSITIVE_INT)  # XPBD iterations per substep
     cuda_graph: bool = True  # CUDA: capture the whole simulation loop once and replay it for every batch of worlds
     # -- protocol (see ValidationProtocol and dexgraspbench_config)
     protocol: ValidationProtocol = ValidationProtocol.DEXGRASPNET  # which criterion is the reported success
-    object_mass: float | None = _checked(None, _POSITIVE_OR_NONE)  # [kg] object mass regardless of its size (None: from density)
-    torsional_friction: float = _checked(0.0, _NON_NEGATIVE)  # [m] torsional friction coefficient; > 0: MuJoCo condim 4 contacts
-    pregrasp_distance: float = _checked(0.0, _NON_NEGATIVE)  # [m] start opened: contacting links backed off this far (0: start at the grasp)
-    pregrasp_steps: int = _checked(0, _NON_NEGATIVE_INT)  # steps of the pregrasp -> grasp target ramp, at the start of the settle phase
-    squeeze_steps: int | None = _checked(None, _POSITIVE_INT_OR_NONE)  # steps of the grasp -> squeeze ramp after it (None: settle_steps // 2, >= 1)
+    object_mass: float | None = checked(None, POSITIVE_OR_NONE)  # [kg] object mass regardless of its size (None: from density)
+    torsional_friction: float = checked(0.0, NON_NEGATIVE)  # [m] torsional friction coefficient; > 0: MuJoCo condim 4 contacts
+    pregrasp_distance: float = checked(0.0, NON_NEGATIVE)  # [m] start opened: contacting links backed off this far (0: start at the grasp)
+    pregrasp_steps: int = checked(0, NON_NEGATIVE_INT)  # steps of the pregrasp -> grasp target ramp, at the start of the settle phase
+    squeeze_steps: int | None = checked(None, POSITIVE_INT_OR_NONE)  # steps of the grasp -> squeeze ramp after it (None: settle_steps // 2, >= 1)
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):  # each field's own range, declared with it (_checked)
-            allowed = f.metadata.get("allowed")
-            if allowed is not None:
-                allowed.check(f"ValidationConfig.{f.name}", getattr(self, f.name))
+        check_fields(self)  # each field's own range, declared with it (checked)
         if not isinstance(self.solver, ValidationSolver):
             object.__setattr__(self, "solver", ValidationSolver(self.solver))
         if not isinstance(self.protocol, ValidationProtocol):

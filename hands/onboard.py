@@ -44,6 +44,7 @@ import os
 import numpy as np
 
 from dgn_warp.errors import InputError
+from dgn_warp.field_ranges import FRACTION, NON_NEGATIVE_INT, POSITIVE_INT, Range, check_fields, checked
 
 from .kinematics import link_transforms, matrix_to_quat, quat_to_matrix
 from .model import GeomType
@@ -68,42 +69,35 @@ class OnboardConfig:
     """The choices ``hand add`` makes that the hand's file cannot (each one is recorded in the spec)."""
 
     fit_shape: FitShape = FitShape.AUTO  # primitive fitted to links without collision primitives
-    open_fraction: float = 0.25  # [fraction of the closing range] canonical flexion of closing joints
-    symmetric_tolerance: float = 0.25  # |lo + hi| <= this * (hi - lo): an abduction joint (no closing side)
-    normal_probe: float = 0.1  # [rad] closing motion used to find the palm normal
-    num_contacts: int = 100  # contact candidates, split equally over the contact links
+    # [fraction of the closing range] canonical flexion of closing joints
+    open_fraction: float = checked(0.25, FRACTION)
+    # |lo + hi| <= this * (hi - lo): an abduction joint (no closing side)
+    symmetric_tolerance: float = checked(0.25, FRACTION)
+    # [rad] closing motion used to find the palm normal
+    normal_probe: float = checked(0.1, Range(low=0, high=math.pi, low_open=True))
+    num_contacts: int = checked(100, POSITIVE_INT)  # contact candidates, split equally over the contact links
     palm_contacts: bool = True  # also put candidates on the palm (the root link)
-    grasp_center_offset: float = 0.05  # [m] the candidates face a point this far in front of the palm centre
-    facing_cos: float = 0.3  # a surface point is a candidate if its normal is within acos(this) of the centre
-    sphere_pair_margin: float = 0.002  # [m] sphere pairs closer than this in the canonical pose are not tested
-    min_sphere_radius: float = 0.004  # [m] penetration spheres on boxes thinner than this are this large
-    mimic_tolerance: float = 0.01  # [rad] |q_follower - ratio * q_leader| allowed for mimic couplings
+    # [m] the candidates face a point this far in front of the palm centre
+    grasp_center_offset: float = checked(0.05, Range(low=0, high=1))
+    # a surface point is a candidate if its normal is within acos(this) of the centre
+    facing_cos: float = checked(0.3, Range(low=-1, high=1))
+    # [m] sphere pairs closer than this in the canonical pose are not tested
+    sphere_pair_margin: float = checked(0.002, Range(low=0, high=0.1))
+    # [m] penetration spheres on boxes thinner than this are this large
+    min_sphere_radius: float = checked(0.004, Range(low=0, high=0.1, low_open=True))
+    # [rad] |q_follower - ratio * q_leader| allowed for mimic couplings
+    mimic_tolerance: float = checked(0.01, Range(low=0, high=1))
     # a fitted primitive reaching more than fit_overlap_tolerance [m] into a non-adjacent link's primitive in the
     # canonical pose is cut into up to this many parts (1: never cut)
-    max_fit_parts: int = 6
-    fit_overlap_tolerance: float = 5e-4
-    seed: int = 0
+    max_fit_parts: int = checked(6, POSITIVE_INT)
+    fit_overlap_tolerance: float = checked(5e-4, Range(low=0, high=0.01))
+    seed: int = checked(0, NON_NEGATIVE_INT)
     # [rad] (joint, angle) pairs that replace the rule's canonical angle (e.g. to oppose a thumb)
     pose_overrides: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         # checked here, not only in the CLI, so that a library caller gets the same one-line error
-        ranges = {  # field: (low, high), both inclusive
-            "open_fraction": (0.0, 1.0), "symmetric_tolerance": (0.0, 1.0), "facing_cos": (-1.0, 1.0),
-            "grasp_center_offset": (0.0, 1.0), "sphere_pair_margin": (0.0, 0.1), "mimic_tolerance": (0.0, 1.0),
-            "fit_overlap_tolerance": (0.0, 0.01),
-        }
-        for name, (lo, hi) in ranges.items():
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and lo <= value <= hi):
-                raise ValueError(f"OnboardConfig.{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
-        for name in ("normal_probe", "min_sphere_radius"):
-            if not (isinstance(getattr(self, name), (int, float)) and getattr(self, name) > 0):
-                raise ValueError(f"OnboardConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("num_contacts", "max_fit_parts"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-                raise ValueError(f"OnboardConfig.{name} must be an int >= 1, got {value!r}")
+        check_fields(self)
         if not isinstance(self.fit_shape, FitShape):
             raise ValueError(f"OnboardConfig.fit_shape must be a FitShape, got {self.fit_shape!r}")
 
