@@ -22,7 +22,8 @@ Protocol, per grasp (see ``../shared/docs/method.md``):
    rigid body made of its CoACD convex parts. First ``settle_steps`` (10) gravity-free steps in which the targets
    ramp from the grasp to the pre-squeeze over the first half (the hand closes quasi-statically: without it a
    just-touching grasp free-falls for the ~50 ms the drives need to build grip, and a step target knocks the light
-   object about). Then gravity ``gravity`` (9.8 m/s²) along +x, -x, +y, -y, +z, -z of the object (= grasp world)
+   object about; ``hold_object_while_closing`` also holds the object in place through these steps). Then gravity
+   ``gravity`` (9.8 m/s²) along +x, -x, +y, -y, +z, -z of the object (= grasp world)
    frame, for ``steps`` (100) steps of ``dt`` (1/60 s), each of ``substeps`` (2) solver substeps. The worlds
    themselves have no gravity: the hand never feels any, and the object's weight is an external force at its centre
    of mass (see :mod:`dgn_warp.validation_scene`: every world is laid out in the palm frame, so one model serves
@@ -159,6 +160,11 @@ class ValidationConfig:
     pregrasp_distance: float = checked(0.0, NON_NEGATIVE)  # [m] start opened: contacting links backed off this far (0: start at the grasp)
     pregrasp_steps: int = checked(0, NON_NEGATIVE_INT)  # steps of the pregrasp -> grasp target ramp, at the start of the settle phase
     squeeze_steps: int | None = checked(None, POSITIVE_INT_OR_NONE)  # steps of the grasp -> squeeze ramp after it (None: settle_steps // 2, >= 1)
+    # hold the object at its initial pose, at rest, through the settle phase, and let go when gravity starts: the
+    # closing fingers cannot knock it away. Off: the object is free throughout, as in the reference. A light object
+    # is kicked by the first touch of a finger (a 17 g, 3 mm plate: 0.09 m/s and 3.8 rad/s in one substep, with no
+    # opposing contact yet); benchmarks/RESULTS.md ("Holding the object while the hand closes") measures it.
+    hold_object_while_closing: bool = False
 
     def __post_init__(self):
         check_fields(self)  # each field's own range, declared with it (checked)

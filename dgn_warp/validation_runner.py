@@ -84,6 +84,7 @@ class WorldRunner:
         self.target_end = wp.zeros(model.joint_coord_count, dtype=float, device=device)
         self.target_pre = wp.zeros(model.joint_coord_count, dtype=float, device=device)
         self.initial_q = wp.zeros(W, dtype=wp.transform, device=device)
+        self.initial_coords = wp.zeros((W, 7), dtype=float, device=device)  # the object's free-joint coordinates
         self.displacement = wp.zeros(W, dtype=float, device=device)
         self.rotation = wp.zeros(W, dtype=float, device=device)
         self.distance = wp.zeros(W, dtype=float, device=device)
@@ -190,6 +191,7 @@ class WorldRunner:
         for st in (s0, s1):
             st.body_f.zero_()
         self.initial_q.assign(s0.body_q.numpy()[lay.object_body::lay.bodies_per_world])
+        self.initial_coords.assign(q[:, lay.object_coord:lay.object_coord + 7].astype(np.float32))
         if isinstance(self.solver, newton.solvers.SolverMuJoCo):
             self.solver.reset(s0, flags=0)
         k = validation_kernels
@@ -249,6 +251,11 @@ class WorldRunner:
                     wp.launch(k.set_object_force, dim=W, inputs=[lay.bodies_per_world, lay.object_body, self.force],
                               outputs=[st.body_f], device=self.device)
             for _ in range(cfg.substeps):
+                if cfg.hold_object_while_closing and step < settle:
+                    wp.launch(k.hold_object, dim=(W, 7),
+                              inputs=[lay.bodies_per_world, lay.object_body, lay.coords_per_world, lay.dofs_per_world,
+                                      lay.object_coord, lay.object_dof, self.initial_coords, self.initial_q],
+                              outputs=[s0.joint_q, s0.joint_qd, s0.body_q, s0.body_qd], device=self.device)
                 if self.pipeline is not None:
                     self.pipeline.collide(s0, self.contacts)
                 self.solver.step(s0, s1, self.control, self.contacts, h)

@@ -93,3 +93,33 @@ def lerp_targets(
     """The pre-squeeze, ramped in over the first steps so the fingers close quasi-statically."""
     i = wp.tid()
     target_out[i] = start_in[i] + (end_in[i] - start_in[i]) * alpha_in
+
+
+@wp.kernel
+def hold_object(
+    # Model:
+    bodies_per_world: int,
+    object_body: int,
+    coords_per_world: int,
+    dofs_per_world: int,
+    object_coord: int,  # first joint_q index of the object's free joint in a world (7 coords)
+    object_dof: int,  # first joint_qd index (6)
+    # Inputs:
+    initial_coords_in: wp.array2d[float],  # (W, 7) the free joint's coordinates at the start [m, quat xyzw]
+    initial_q_in: wp.array[wp.transform],  # (W,) the object's initial body pose
+    # Outputs:
+    joint_q_out: wp.array[float],  # (W * coords_per_world,)
+    joint_qd_out: wp.array[float],  # (W * dofs_per_world,)
+    body_q_out: wp.array[wp.transform],  # (W * bodies_per_world,)
+    body_qd_out: wp.array[wp.spatial_vector],  # (W * bodies_per_world,)
+):
+    """Put each world's object back at its initial pose, at rest, in both the generalized and the body state (the
+    MuJoCo solvers read the first, XPBD the second): the object is held while the hand closes."""
+    w, k = wp.tid()  # (W, 7)
+    joint_q_out[w * coords_per_world + object_coord + k] = initial_coords_in[w, k]
+    if k < 6:
+        joint_qd_out[w * dofs_per_world + object_dof + k] = 0.0
+    if k == 0:
+        b = w * bodies_per_world + object_body
+        body_q_out[b] = initial_q_in[w]
+        body_qd_out[b] = wp.spatial_vector(wp.vec3(0.0), wp.vec3(0.0))
