@@ -299,17 +299,19 @@ def test_object_mass_override_sets_the_mass(shadow, pinch):
             assert layout.object_mass == pytest.approx(500.0 * np.prod(2 * obj.vertices.max(0)), rel=0.02)
 
 
-def test_holding_the_object_while_the_hand_closes(shadow, pinch):
-    """The pinch's box moved 0.6 mm into the fingers: closing, they push it toward the thumb. Free, it is on its
-    way by the end of the gravity-free settle; held, it is where it started (and is let go only with gravity)."""
+@pytest.mark.parametrize("solver", ["mujoco_cpu", "mujoco_warp", "xpbd"])
+def test_holding_the_object_while_the_hand_closes(shadow, pinch, solver):
+    """The pinch's box moved 0.6 mm into the fingers: closing, they push it toward the thumb. Free, it is on its way
+    by the end of the gravity-free settle; held, it is where it started (and is let go only with gravity). Every
+    solver: the MuJoCo ones read the held generalized state, XPBD the body state."""
     obj, g = pinch
     shoved = g.subset([0])
     # the object frame is the box's: x runs from the fingers' face to the thumb's, so +x moves the fingers in
     shoved.root_position[0, 0] += 0.0006
     runs = {}
     for hold in (False, True):
-        cfg = ValidationConfig(gravity=0.0, steps=1, hold_object_while_closing=hold, solver="mujoco_cpu")
+        cfg = ValidationConfig(gravity=0.0, steps=1, hold_object_while_closing=hold, solver=solver)
         runs[hold] = validate_grasps(shadow, obj, shoved, config=cfg, device="cpu", progress=False)
     free, held = runs[False].object_displacement[0], runs[True].object_displacement[0]
-    assert free > 1e-3, free  # [m] pushed during the settle (1.7 mm when written)
-    assert held < 0.5 * free, (held, free)  # only the one released step moves it (0.3 mm)
+    assert free > 1e-3, free  # [m] pushed during the settle (MuJoCo 1.7 mm, XPBD 1.2 mm when written)
+    assert held < 0.5 * free, (held, free)  # only the one released step moves it (0.3 mm, 0.13 mm)
