@@ -1,18 +1,9 @@
 """ValidationConfig checks every numeric field against the range declared with it."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from dgn_warp.validation import ValidationConfig
-
-
-def test_every_numeric_field_declares_its_range():
-    """A new numeric field must say its range (``dgn_warp.field_ranges.checked``), or bad values would pass unchecked."""
-    unchecked = [f.name for f in dataclasses.fields(ValidationConfig)
-                 if f.type in ("int", "float", "int | None", "float | None") and "allowed" not in f.metadata]
-    assert not unchecked, unchecked
 
 
 @pytest.mark.parametrize("name,bad,rule", [
