@@ -2,14 +2,16 @@
 
     python benchmarks/hands.py                                   # every built-in hand, mug and bottle, 64 x 6000
     python benchmarks/hands.py --hands allegro,leap --num 16 --steps 2000
+    python benchmarks/hands.py --hands ability --scales 0.06,0.08,0.1    # objects at several sizes
 
 One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
 validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
 penetration <= 1 mm) and the same count over every grasp ("strict % all", the dataset's yield); the mean E_fc and
 the deepest penetration [mm] (Newton validation's measurement) over the kept grasps; synthesis and validation
-wall time [s]. Validation runs on the filter-passing grasps only, as the pipeline does. The kernels are compiled
-and warmed up before the first row, so rows time warm runs. Hands whose optional package is missing are listed
-and skipped.
+wall time [s]. ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``; default 0.1, the
+size the bar of issue 10 is measured at), one row each. Validation runs on the filter-passing grasps only, as the
+pipeline does. The kernels are compiled and warmed up before the first row, so rows time warm runs. Hands whose
+optional package is missing are listed and skipped.
 """
 
 from __future__ import annotations
@@ -17,6 +19,17 @@ from __future__ import annotations
 import argparse
 import os
 import time
+
+
+def _radii(text: str) -> tuple[float, ...]:
+    """--scales: positive radii [m], comma-separated (a bad value is argparse's usage error, exit 2)."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if not values or not all(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive radii [m], comma-separated, got {text!r}")
+    return values
 
 
 def main() -> None:
@@ -27,6 +40,7 @@ def main() -> None:
     ap.add_argument("--num", type=int, default=64)
     ap.add_argument("--steps", type=int, default=6000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scales", type=_radii, default=(0.1,), help="comma-separated object radii [m] (default: 0.1)")
     a = ap.parse_args()
 
     import numpy as np
@@ -49,9 +63,9 @@ def main() -> None:
     names = a.hands.split(",") if a.hands else builtin_hands()
     machine = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
     print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
-    print(f"{'hand':>13} {'object':>7} {'filter %':>9} {'strict % kept':>14} {'strict % all':>13} {'E_fc':>7} "
-          f"{'max pen mm':>11} {'synth s':>8} {'valid s':>8}", flush=True)
-    objects = {o: load_object(o) for o in a.objects.split(",")}
+    print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'filter %':>9} {'strict % kept':>14} {'strict % all':>13} "
+          f"{'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}", flush=True)
+    objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
     warmed = False
     for name in names:
         try:
@@ -59,7 +73,7 @@ def main() -> None:
         except InputError as e:
             print(f"{name:>13} skipped: {e.reason}", flush=True)
             continue
-        for oname, obj in objects.items():
+        for (oname, scale), obj in objects.items():
             if not warmed:  # compile the validation path too, outside the timed rows
                 w = synthesize(hand, obj, SynthesisConfig(num_grasps=2, annealing=AnnealingConfig(steps=4)),
                                device=device, progress=False).grasps
@@ -79,8 +93,8 @@ def main() -> None:
             e_fc = f"{float(np.mean(g.terms['E_fc'][kept])):.3f}" if n else "-"
             pen = f"{1000 * float(np.max(g.max_penetration[kept])):.2f}" if n else "-"
             kept_pct = f"{100 * strict.sum() / n:.1f}" if n else "-"
-            print(f"{name:>13} {oname:>7} {100 * kept.mean():>9.1f} {kept_pct:>14} {100 * strict.mean():>13.1f} "
-                  f"{e_fc:>7} {pen:>11} {t_synth:>8.1f} {t_valid:>8.1f}", flush=True)
+            print(f"{name:>13} {oname:>7} {scale:>7.3g} {100 * kept.mean():>9.1f} {kept_pct:>14} "
+                  f"{100 * strict.mean():>13.1f} {e_fc:>7} {pen:>11} {t_synth:>8.1f} {t_valid:>8.1f}", flush=True)
 
 
 if __name__ == "__main__":
