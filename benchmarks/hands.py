@@ -22,14 +22,14 @@ import time
 
 
 def _radii(text: str) -> tuple[float, ...]:
-    """--scales: positive radii [m], comma-separated (a bad value is argparse's usage error, exit 2)."""
+    """--scales, read as ``dgn-warp dataset --scales`` reads it; its error becomes argparse's usage line (exit 2)."""
+    from dgn_warp.dataset.inputs import parse_scales
+    from dgn_warp.errors import InputError
+
     try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if not values or not all(v > 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected positive radii [m], comma-separated, got {text!r}")
-    return values
+        return parse_scales(text)
+    except InputError as e:
+        raise argparse.ArgumentTypeError(e.reason) from None
 
 
 def main() -> None:
