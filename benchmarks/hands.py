@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 
@@ -57,6 +58,11 @@ def main() -> None:
     from dgn_warp.pipeline.validator import validate_grasps
     from dgn_warp.warmup import compile_kernels
 
+    try:  # the objects first: a bad --objects is one line and exit 2, before any compile or compute
+        objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
     init_warp()  # holds back Warp's "no CUDA driver" warning on CPU-only machines
     device = wp.get_device(a.device)
     compile_kernels(device)
@@ -65,7 +71,6 @@ def main() -> None:
     print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
     print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'filter %':>9} {'strict % kept':>14} {'strict % all':>13} "
           f"{'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}", flush=True)
-    objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
     warmed = False
     for name in names:
         try:
