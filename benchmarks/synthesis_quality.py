@@ -7,7 +7,7 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
 
 The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--distinct-contacts``,
-``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``) set the matching fields of ``ForceClosure``,
+``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching fields of ``ForceClosure``,
 ``Penetration`` and ``AnnealingConfig``; all are off by default.
 
 With ``--validate`` the grasps that pass the filter are validated under the three protocols of
@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 
@@ -107,6 +108,9 @@ def main() -> None:
                     help="K final gradient steps with the contacts held (AnnealingConfig.refine_steps)")
     ap.add_argument("--refine-step-size", type=float, default=None, metavar="S",
                     help="the refinement's step (AnnealingConfig.refine_step_size)")
+    ap.add_argument("--snap-probability", type=float, default=0.0, metavar="P",
+                    help="chance per step that each contact is proposed at its link's candidate nearest the object "
+                         "(AnnealingConfig.snap_probability)")
     ap.add_argument("--refine-distance-weight", type=float, default=1.0, metavar="F",
                     help="factor on E_dis's weight during the refinement (AnnealingConfig.refine_distance_weight)")
     ap.add_argument("--pinch-roll", type=float, default=0.0, metavar="F",
@@ -131,15 +135,20 @@ def main() -> None:
 
     options = {ForceClosure: {"torque_radius": a.fc_torque_radius, "force_ratio": a.fc_force_ratio},
                Penetration: {"point_area": a.pen_point_area}}
-    energy_terms = tuple(dataclasses.replace(t, **options.get(type(t), {})) for t in DEFAULT_TERMS)
     refine = {"refine_steps": a.refine_steps, "refine_distance_weight": a.refine_distance_weight}
     if a.refine_step_size is not None:
         refine["refine_step_size"] = a.refine_step_size
-    annealing_config = AnnealingConfig(steps=a.steps, distinct_contacts=a.distinct_contacts, **refine)
+    try:  # the configs check their own fields: an option out of range is a usage error, not a traceback
+        energy_terms = tuple(dataclasses.replace(t, **options.get(type(t), {})) for t in DEFAULT_TERMS)
+        annealing_config = AnnealingConfig(steps=a.steps, distinct_contacts=a.distinct_contacts,
+                                           snap_probability=a.snap_probability, **refine)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)  # one line, exit status 2 as for a usage error
+        sys.exit(2)
     names = [n for item in a.objects.split(",") for n in GROUPS.get(item, (item,))]
     hand = load_hand("shadow", visuals=False)
     print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}   "
-          f"distinct contacts: {a.distinct_contacts}   refine: {refine}   pinch roll: {a.pinch_roll}   terms: {energy_terms}")
+          f"distinct contacts: {a.distinct_contacts}   snap: {a.snap_probability}   refine: {refine}   pinch roll: {a.pinch_roll}   terms: {energy_terms}")
     head = (f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
             f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
     if a.validate:

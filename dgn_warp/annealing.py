@@ -61,6 +61,9 @@ class AnnealingConfig:
     # [1] factor on E_dis's weight in the refinement's gradient and in its choice of the best pose (1: the same
     # energy); > 1 pulls the contacts onto the surface harder against the penetration term
     refine_distance_weight: float = checked(1.0, Range(low=1))
+    # chance per step that each contact is proposed at the candidate of its own link nearest the object surface
+    # (a local move beside the uniform redraw; 1: every contact, every step). 0: off, as the reference
+    snap_probability: float = checked(0.0, FRACTION)
 
     def __post_init__(self):
         check_fields(self)  # each field's own range, declared with it (dgn_warp.field_ranges)
@@ -121,6 +124,7 @@ class Annealer:
         wp.copy(self.pose_prop, self.pose)
         wp.copy(self.contacts_prop, self.contacts)
         self._evaluate_proposal()
+        wp.copy(self.contacts, self.contacts_prop)  # no-op unless snap_probability marked some to snap
         wp.copy(self.current_energy, self.energy.energy)
         wp.copy(self.grad, self.pose_prop.grad)
 
@@ -151,7 +155,7 @@ class Annealer:
         p_end = c.resample_probability if c.resample_probability_end is None else c.resample_probability_end
         wp.launch(annealing_kernels.resample_contacts, dim=n, device=dev,
                   inputs=[c.resample_probability, p_end, c.steps, e.hand.cand_link.shape[0], c.distinct_contacts,
-                          self.contacts,
+                          c.snap_probability, self.contacts,
                           self.step_counter, self.resample_seed], outputs=[self.contacts_prop])
         self._evaluate_proposal()
         wp.launch(annealing_kernels.metropolis_accept, dim=n, device=dev,
@@ -210,3 +214,4 @@ class Annealer:
         wp.copy(self.pose_prop, self.pose)
         wp.copy(self.contacts_prop, self.contacts)
         self.energy.forward(self.pose_prop, self.contacts_prop)
+        wp.copy(self.contacts, self.contacts_prop)

@@ -147,6 +147,10 @@ class Penetration(EnergyTerm):
     fused: bool = True
     point_area: float | None = None
 
+    def __post_init__(self):
+        if self.point_area is not None and not (0.0 < self.point_area < float("inf")):
+            raise ValueError(f"Penetration.point_area must be a positive area [m^2] or None, got {self.point_area}")
+
     def point_weight(self, obj) -> float:
         """[1] What one object point's depth counts in E_pen on ``obj`` (ObjectArrays)."""
         if self.point_area is None:

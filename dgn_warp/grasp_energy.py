@@ -29,12 +29,13 @@ class GraspEnergy:
     """
 
     def __init__(self, hand: HandArrays, obj: ObjectArrays, n_grasp: int, n_contact: int = 4,
-                 terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS):
+                 terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS, snap_contacts: bool = False):
         self.hand = hand
         self.obj = obj
         self.n_grasp = n_grasp
         self.n_contact = n_contact
         self.terms = check_terms(terms, complete=False)
+        self.snap_contacts = snap_contacts
         self.device = dev = hand.device
         model = hand.model
         self.num_links, self.num_geoms, self.num_spheres = (model.num_links, len(model.geom_names),
@@ -83,6 +84,11 @@ class GraspEnergy:
                   outputs=[self.geom_rot, self.geom_pos])
         wp.launch(fk.points_on_links, dim=(n, self.num_spheres), device=dev,
                   inputs=[h.sphere_link, h.sphere_center, self.link_rot, self.link_pos], outputs=[self.sphere_pos])
+        if self.snap_contacts:  # integer indices: nothing to differentiate, so kept off the tape
+            wp.launch(energy_kernels.snap_contacts, dim=(n, self.n_contact), device=dev, record_tape=False,
+                      inputs=[self.obj.mesh.id, h.cand_point, h.cand_link, h.cand_group_start, h.cand_group_end,
+                              h.cand_by_link, self.max_dist, self.obj.winding, self.link_rot, self.link_pos],
+                      outputs=[contact_idx])
         wp.launch(energy_kernels.contact_points, dim=(n, self.n_contact), device=dev,
                   inputs=[self.obj.mesh.id, h.cand_link, h.cand_point, self.max_dist, self.obj.winding,
                           self.link_rot, self.link_pos, contact_idx],

@@ -55,6 +55,9 @@ class HandArrays:
     geom_bound: wp.array
     cand_link: wp.array
     cand_point: wp.array
+    cand_group_start: wp.array  # (K,) first entry in cand_by_link of the candidates on each candidate's link
+    cand_group_end: wp.array  # (K,) one past the last
+    cand_by_link: wp.array  # (K,) candidate indices ordered by link
     sphere_link: wp.array
     sphere_center: wp.array
     sphere_radius: wp.array
@@ -72,6 +75,10 @@ class HandArrays:
         def arr(a, dtype):
             return wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)
 
+        by_link = np.argsort(hand.contact_link, kind="stable").astype(np.int32)
+        sorted_link = hand.contact_link[by_link]
+        group_start = np.searchsorted(sorted_link, hand.contact_link, side="left").astype(np.int32)
+        group_end = np.searchsorted(sorted_link, hand.contact_link, side="right").astype(np.int32)
         c = np.array(hand.couplings, dtype=np.float64).reshape(-1, 4)
         return cls(
             model=hand,
@@ -92,6 +99,9 @@ class HandArrays:
             geom_bound=arr(geom_bounds(hand).astype(f32), float),
             cand_link=arr(hand.contact_link.astype(np.int32), int),
             cand_point=arr(hand.contact_point.astype(f32), wp.vec3),
+            cand_group_start=arr(group_start, int),
+            cand_group_end=arr(group_end, int),
+            cand_by_link=arr(by_link, int),
             sphere_link=arr(hand.sphere_link.astype(np.int32), int),
             sphere_center=arr(hand.sphere_center.astype(f32), wp.vec3),
             sphere_radius=arr(hand.sphere_radius.astype(f32), float),

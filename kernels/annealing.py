@@ -79,6 +79,7 @@ def resample_contacts(
     num_steps: int,
     num_candidates: int,
     distinct: bool,  # redraw among the candidates no other contact of the grasp holds (else among all)
+    snap_probability: float,  # chance that each index is marked to move to its link's candidate nearest the object
     # Inputs:
     contacts_in: wp.array2d[int],  # (n_grasp, n_contact) current contact indices
     step_in: wp.array[int],  # (1,)
@@ -112,6 +113,9 @@ def resample_contacts(
                         k = r + held_up_to(proposal_out, contacts_in, g, i, k)
             else:
                 k = int(wp.randi(state, 0, num_candidates))
+        if snap_probability > 0.0:
+            if wp.randf(state) < snap_probability:
+                k = -(k + 1)  # marked: the energy's snap_contacts kernel resolves it before the contacts are read
         proposal_out[g, i] = k
 
 

@@ -25,6 +25,44 @@ from .geometry import sd_geom
 from .object_sdf import object_penetration, object_sdf
 
 
+@wp.kernel(enable_backward=False)
+def snap_contacts(
+    # Model:
+    mesh: wp.uint64,
+    cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
+    cand_link: wp.array[int],  # (K,)
+    cand_group_start: wp.array[int],  # (K,) range in cand_by_link of the candidates on each candidate's link
+    cand_group_end: wp.array[int],  # (K,)
+    cand_by_link: wp.array[int],  # (K,) candidate indices ordered by link
+    max_dist: float,  # [m]
+    winding: bool,
+    # Inputs:
+    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Outputs:
+    contact_idx_out: wp.array2d[int],  # (n_grasp, n_contact) a marked index -(k + 1) replaced in place by the
+                                       # candidate of k's link nearest the object surface; others left
+):
+    """Marked contacts move to the candidate of their own link that lies nearest the object surface (|signed
+    distance|): a proposal that keeps the link and lets it touch wherever it is closest."""
+    g, i = wp.tid()
+    k0 = contact_idx_out[g, i]
+    if k0 >= 0:
+        return
+    k0 = -k0 - 1
+    li = cand_link[k0]
+    best = k0
+    best_d = float(1.0e30)
+    for j in range(cand_group_start[k0], cand_group_end[k0]):
+        k = cand_by_link[j]
+        x = link_rot_in[g, li] @ cand_point[k] + link_pos_in[g, li]
+        d, n = object_sdf(mesh, x, max_dist, winding)
+        if wp.abs(d) < best_d:
+            best_d = wp.abs(d)
+            best = k
+    contact_idx_out[g, i] = best
+
+
 @wp.kernel
 def contact_points(
     # Model:

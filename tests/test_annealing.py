@@ -17,7 +17,8 @@ def _resample(device, current, steps, num_candidates, distinct, probability=1.0)
     for s in range(steps):
         step = wp.array([s], dtype=int, device=device)
         wp.launch(resample_contacts, dim=n, device=device,
-                  inputs=[probability, probability, steps, num_candidates, distinct, cur, step, seed], outputs=[prop])
+                  inputs=[probability, probability, steps, num_candidates, distinct, 0.0, cur, step, seed],
+                  outputs=[prop])
         wp.copy(cur, prop)
         seen.append(prop.numpy().copy())
     return np.stack(seen)  # (steps, n, c)

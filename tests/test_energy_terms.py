@@ -100,6 +100,18 @@ def test_a_synthesis_config_needs_every_stored_term_once():
         SynthesisConfig(terms=(ForceClosure(weight=-1.0), *DEFAULT_TERMS[1:]))
 
 
+def test_term_options_out_of_range_are_refused():
+    from dgn_warp.energy_terms import Penetration
+
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="Penetration.point_area"):
+            Penetration(point_area=bad)
+    assert Penetration(point_area=5.17e-5).point_area == 5.17e-5
+    for bad in (0.5, float("nan")):
+        with pytest.raises(ValueError, match="ForceClosure.force_ratio"):
+            ForceClosure(force_ratio=bad)
+
+
 def test_the_filter_reads_each_terms_threshold():
     n = 4
     terms = {k: np.zeros(n, np.float32) for k in ENERGY_TERMS}

@@ -105,7 +105,8 @@ class Synthesizer:
     def _optimizer(self, n: int) -> Annealer:
         if n not in self._optimizers:
             ac = self.config.annealing
-            energy = GraspEnergy(self.hand_arrays, self.object_arrays, n, ac.n_contact, self.config.terms)
+            energy = GraspEnergy(self.hand_arrays, self.object_arrays, n, ac.n_contact, self.config.terms,
+                                 snap_contacts=ac.snap_probability > 0.0)
             self._optimizers[n] = Annealer(energy, ac)
         return self._optimizers[n]
 
