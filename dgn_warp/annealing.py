@@ -62,7 +62,8 @@ class AnnealingConfig:
     # energy); > 1 pulls the contacts onto the surface harder against the penetration term
     refine_distance_weight: float = checked(1.0, Range(low=1))
     # chance per step that each contact is proposed at the candidate of its own link nearest the object surface
-    # (a local move beside the uniform redraw; 1: every contact, every step). 0: off, as the reference
+    # (a local move beside the uniform redraw; 1: every contact, every step). 0: off, as the reference. Two
+    # contacts on one link can snap to the same candidate, distinct_contacts or not (benchmarks/RESULTS.md)
     snap_probability: float = checked(0.0, FRACTION)
 
     def __post_init__(self):
