@@ -21,6 +21,8 @@ import sys
 import tempfile
 import time
 
+from dgn_warp.cli.common import Parser, device_arg, positive_int, positive_int_list, run_script, seed_arg
+
 
 def _objects(count: int, folder: str) -> list[str]:
     import trimesh
@@ -50,15 +52,15 @@ def _stage_digest(run) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--device", default="cpu", help="cpu or cuda (one worker per GPU up to the count)")
-    ap.add_argument("--workers", default="1,2", help="worker counts, comma-separated")
-    ap.add_argument("--objects", type=int, default=8)
+    ap = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default="cpu", type=device_arg, help="cpu or cuda (one worker per GPU up to the count)")
+    ap.add_argument("--workers", type=positive_int_list, default="1,2", help="worker counts, comma-separated")
+    ap.add_argument("--objects", type=positive_int, default=8)
     ap.add_argument("--scales", default="0.06,0.1")
-    ap.add_argument("--grasps", type=int, default=32, help="grasps per (object, scale)")
-    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--grasps", type=positive_int, default=32, help="grasps per (object, scale)")
+    ap.add_argument("--steps", type=positive_int, default=1000)
     ap.add_argument("--validate", action="store_true", help="validate in Newton; then validated grasps/s is the rate")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=seed_arg, default=0)
     a = ap.parse_args()
 
     import warp as wp
@@ -73,7 +75,7 @@ def main() -> None:
 
     device = resolve_device(a.device)
     compile_kernels(device)  # a cold kernel cache would otherwise be charged to the first row
-    counts = [int(w) for w in a.workers.split(",")]
+    counts = list(a.workers)
     config = DatasetConfig(scales=parse_scales(a.scales), grasps=a.grasps, steps=a.steps, seed=a.seed,
                            validate=a.validate)
     rows = []
@@ -115,4 +117,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

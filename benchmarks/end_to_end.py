@@ -14,22 +14,23 @@ only, as the pipeline does.
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
+from dgn_warp.cli.common import Parser, device_arg, positive_int, run_script, seed_arg
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--device", default="cpu")
+    ap = Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu", type=device_arg)
     ap.add_argument("--objects", default="mug")
-    ap.add_argument("--num", type=int, default=64)
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--batch-size", type=int, default=None)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--num", type=positive_int, default=64)
+    ap.add_argument("--steps", type=positive_int, default=3000)
+    ap.add_argument("--batch-size", type=positive_int, default=None)
+    ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--no-validate", action="store_true")
-    ap.add_argument("--max-validate", type=int, default=None, help="validate at most this many passing grasps")
-    ap.add_argument("--worlds-per-batch", type=int, default=None,
+    ap.add_argument("--max-validate", type=positive_int, default=None, help="validate at most this many passing grasps")
+    ap.add_argument("--worlds-per-batch", type=positive_int, default=None,
                     help="validation worlds per Newton model (default: ValidationConfig's)")
     a = ap.parse_args()
 
@@ -46,6 +47,7 @@ def main() -> None:
     from dgn_warp.validation import ValidationConfig
     from dgn_warp.warmup import compile_kernels
 
+    objects = {name: load_object(name) for name in a.objects.split(",")}  # a bad object fails before any output
     device = wp.get_device(a.device)
     t = time.perf_counter()
     compile_kernels(device)
@@ -55,7 +57,7 @@ def main() -> None:
     name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
     print(f"device: {name}   kernel load/compile: {compile_s:.1f} s   grasps: {a.num}   steps: {a.steps}")
     # warm-up: a tiny run per code path, so compilation and graph capture are not timed below
-    obj0 = load_object(a.objects.split(",")[0])
+    obj0 = next(iter(objects.values()))
     warm = Synthesizer(hand, obj0, SynthesisConfig(num_grasps=8, annealing=AnnealingConfig(steps=4)),
                        device=device).run(progress=False)
     if not a.no_validate:
@@ -67,8 +69,7 @@ def main() -> None:
            f"{'Q1 s':>6} {'world-steps/s':>14} {'validated/s':>12} {'strict %':>9} {'paper %':>8} {'Q1 strict':>9} "
            f"{'peak GPU MB':>12} {'B/grasp':>8}")
     print(hdr)
-    for name_obj in a.objects.split(","):
-        obj = load_object(name_obj)
+    for name_obj, obj in objects.items():
         if device.is_cuda:
             wp.synchronize_device(device)
         cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
@@ -110,4 +111,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -21,6 +21,8 @@ import os
 import sys
 import time
 
+from dgn_warp.cli.common import Parser, device_arg, positive_int, run_script, seed_arg
+
 
 def _radii(text: str) -> tuple[float, ...]:
     """--scales, read as ``dgn-warp dataset --scales`` reads it; its error becomes argparse's usage line (exit 2)."""
@@ -34,13 +36,13 @@ def _radii(text: str) -> tuple[float, ...]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--device", default="cpu")
+    ap = Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu", type=device_arg)
     ap.add_argument("--hands", default=None, help="comma-separated (default: every built-in hand)")
     ap.add_argument("--objects", default="mug,bottle")
-    ap.add_argument("--num", type=int, default=64)
-    ap.add_argument("--steps", type=int, default=6000)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--num", type=positive_int, default=64)
+    ap.add_argument("--steps", type=positive_int, default=6000)
+    ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--scales", type=_radii, default=(0.1,), help="comma-separated object radii [m] (default: 0.1)")
     a = ap.parse_args()
 
@@ -103,4 +105,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

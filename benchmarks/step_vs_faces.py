@@ -20,10 +20,11 @@ ratio of the fastest rounds, the figure least disturbed by other jobs on a share
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import tempfile
+
+from dgn_warp.cli.common import Parser, device_arg, positive_int, run_script, seed_arg
 
 
 def noisy_sphere(faces: int, noise: float, seed: int):
@@ -60,12 +61,12 @@ def meshes(folder: str):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--num", type=int, default=32)
-    ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=0)
+    ap = Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu", type=device_arg)
+    ap.add_argument("--num", type=positive_int, default=32)
+    ap.add_argument("--steps", type=positive_int, default=300)
+    ap.add_argument("--rounds", type=positive_int, default=3)
+    ap.add_argument("--seed", type=seed_arg, default=0)
     a = ap.parse_args()
 
     import warp as wp
@@ -101,4 +102,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

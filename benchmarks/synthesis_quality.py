@@ -7,8 +7,8 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
 
 The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--distinct-contacts``,
-``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching fields of ``ForceClosure``,
-``Penetration`` and ``AnnealingConfig``; all are off by default.
+``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching
+fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default.
 
 With ``--validate`` the grasps that pass the filter are validated under the three protocols of
 ``dgn-warp validate --protocol`` and printed side by side, as % of the kept grasps: ``dgn`` (DexGraspNet's
@@ -35,11 +35,12 @@ shapes, built here in metres and loaded at their own size (``thin`` = all five):
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tempfile
 import time
+
+from dgn_warp.cli.common import Parser, device_arg, non_negative_int, positive_int, run_script, seed_arg
 
 THIN_SHAPES = ("plate3mm", "bowl", "cup", "rod5mm", "flatbox")
 BUILTIN = ("mug", "bottle", "plate", "box", "cylinder", "sphere")
@@ -87,13 +88,13 @@ def load(name: str, folder: str):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--device", default="cpu")
+    ap = Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu", type=device_arg)
     ap.add_argument("--objects", default="mug,bottle",
                     help="comma-separated; 'thin' = " + ",".join(THIN_SHAPES) + ", 'builtin' = " + ",".join(BUILTIN))
-    ap.add_argument("--num", type=int, default=64)
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--num", type=positive_int, default=64)
+    ap.add_argument("--steps", type=positive_int, default=3000)
+    ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--validate", action="store_true", help="validate the kept grasps under the three protocols")
     ap.add_argument("--fc-torque-radius", action="store_true",
                     help="E_fc's torque divided by the object radius (ForceClosure.torque_radius)")
@@ -104,7 +105,7 @@ def main() -> None:
                     help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
     ap.add_argument("--distinct-contacts", action="store_true",
                     help="contacts drawn without replacement (AnnealingConfig.distinct_contacts)")
-    ap.add_argument("--refine-steps", type=int, default=0, metavar="K",
+    ap.add_argument("--refine-steps", type=non_negative_int, default=0, metavar="K",
                     help="K final gradient steps with the contacts held (AnnealingConfig.refine_steps)")
     ap.add_argument("--refine-step-size", type=float, default=None, metavar="S",
                     help="the refinement's step (AnnealingConfig.refine_step_size)")
@@ -147,16 +148,18 @@ def main() -> None:
         sys.exit(2)
     names = [n for item in a.objects.split(",") for n in GROUPS.get(item, (item,))]
     hand = load_hand("shadow", visuals=False)
-    print(f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}   "
-          f"distinct contacts: {a.distinct_contacts}   snap: {a.snap_probability}   refine: {refine}   pinch roll: {a.pinch_roll}   terms: {energy_terms}")
+    header = (f"device: {a.device}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}   "
+              f"distinct contacts: {a.distinct_contacts}   snap: {a.snap_probability}   refine: {refine}   "
+              f"pinch roll: {a.pinch_roll}   terms: {energy_terms}")
     head = (f"{'object':>9} {'size cm':>14} {'pass %':>7} {'failing terms (cd/pen/fc/spen/jnt)':>35} {'E_fc':>7} "
             f"{'contact mm':>11} {'max pen mm':>11} {'E_fc all':>9} {'ms/step':>8} {'time s':>7}")
     if a.validate:
         head += f" {'kept':>5} {'dgn %':>6} {'strict %':>8} {'dgb %':>6} {'strict fails +x/-x/+y/-y/+z/-z':>31}"
-    print(head)
     with tempfile.TemporaryDirectory() as folder:
-        for name in names:
-            obj = load(name, folder)
+        objects = {name: load(name, folder) for name in names}  # a bad name fails here, before any output
+        print(header)
+        print(head)
+        for name, obj in objects.items():
             size = " x ".join(f"{100 * d:.1f}" for d in np.ptp(obj.vertices, axis=0))
             cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, init=InitConfig(pinch_roll=a.pinch_roll),
                                   annealing=annealing_config,
@@ -207,4 +210,4 @@ def protocol_cells(hand, obj, grasps, device) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

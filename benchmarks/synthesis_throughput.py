@@ -9,12 +9,13 @@ are reported against the smallest batch measured in the same run.
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
 import tempfile
 import time
+
+from dgn_warp.cli.common import Parser, device_arg, non_negative_int, positive_int, positive_int_list, run_script
 
 
 def cold_compile_seconds(device: str) -> float:
@@ -28,12 +29,13 @@ def cold_compile_seconds(device: str) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--device", default="cpu")
+    ap = Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu", type=device_arg)
     ap.add_argument("--object", default="mug")
-    ap.add_argument("--batches", default="8,16,32,64")
-    ap.add_argument("--steps", type=int, default=60, help="timed steps per batch size")
-    ap.add_argument("--warmup", type=int, default=300, help="untimed steps first, so the hands reach the object")
+    ap.add_argument("--batches", type=positive_int_list, default="8,16,32,64")
+    ap.add_argument("--steps", type=positive_int, default=60, help="timed steps per batch size")
+    ap.add_argument("--warmup", type=non_negative_int, default=300,
+                    help="untimed steps first, so the hands reach the object")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile measurement")
     a = ap.parse_args()
 
@@ -52,13 +54,13 @@ def main() -> None:
     from dgn_warp.random_streams import GraspKeys, Stream
     from dgn_warp.warmup import compile_kernels
 
+    hand = load_hand("shadow", visuals=False)
+    obj = load_object(a.object)  # a bad object fails here, before any output
     cold = None if a.no_cold else cold_compile_seconds(a.device)
     device = wp.get_device(a.device)
     t = time.perf_counter()
     compile_kernels(device)
     print(f"kernel load/compile: {time.perf_counter() - t:.1f} s", flush=True)
-    hand = load_hand("shadow", visuals=False)
-    obj = load_object(a.object)
     obj_arrays = ObjectArrays.upload(obj, sample_surface_points(obj, 2000), device)
     hand_arrays = HandArrays.upload(hand, device)
     name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
@@ -66,7 +68,7 @@ def main() -> None:
     if cold is not None:
         print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
     base = None
-    for n in [int(b) for b in a.batches.split(",")]:
+    for n in a.batches:
         energy = GraspEnergy(hand_arrays, obj_arrays, n)
         opt = Annealer(energy, AnnealingConfig(steps=6000))
         keys = GraspKeys.of(0, np.arange(n))
@@ -91,4 +93,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -13,23 +13,24 @@ after a warm-up validation of the same model size, so compilation and graph capt
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import time
 
+from dgn_warp.cli.common import Parser, device_arg, positive_int, positive_int_list, run_script, seed_arg
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--device", default="cpu")
+    ap = Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--device", default="cpu", type=device_arg)
     ap.add_argument("--stage", help="validate this stage's filter-passing grasps")
     ap.add_argument("--object", default="mug", help="without --stage: synthesize on this object first")
-    ap.add_argument("--num", type=int, default=256)
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-grasps", type=int, default=None, help="validate at most this many grasps")
-    ap.add_argument("--worlds", default="96,384", help="worlds per Newton model (6 per grasp)")
-    ap.add_argument("--substeps", default="2,1")
+    ap.add_argument("--num", type=positive_int, default=256)
+    ap.add_argument("--steps", type=positive_int, default=3000)
+    ap.add_argument("--seed", type=seed_arg, default=0)
+    ap.add_argument("--max-grasps", type=positive_int, default=None, help="validate at most this many grasps")
+    ap.add_argument("--worlds", type=positive_int_list, default="96,384", help="worlds per Newton model (6 per grasp)")
+    ap.add_argument("--substeps", type=positive_int_list, default="2,1")
     ap.add_argument("--reference", default="first", choices=["first", "mujoco_cpu"])
     a = ap.parse_args()
 
@@ -66,7 +67,7 @@ def main() -> None:
         print("no filter-passing grasps to validate")
         return
     base = ValidationConfig(solver="mujoco_warp")
-    settings = [(int(w), int(s)) for w in a.worlds.split(",") for s in a.substeps.split(",")]
+    settings = [(w, s) for w in a.worlds for s in a.substeps]
 
     def run(cfg, dev):
         t = time.perf_counter()
@@ -99,4 +100,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

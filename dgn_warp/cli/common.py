@@ -43,6 +43,16 @@ def seed_arg(text: str) -> int:
     return v
 
 
+def non_negative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be a non-negative integer")
+    return v
+
+
 def positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -51,6 +61,39 @@ def positive_float(text: str) -> float:
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"'{text}' must be a positive finite number")
     return v
+
+
+def positive_int_list(text: str) -> tuple[int, ...]:
+    """A comma-separated list of positive integers ("8,16,32")."""
+    parts = [t.strip() for t in text.split(",")]
+    if not text.strip() or any(not t for t in parts):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of integers")
+    return tuple(positive_int(t) for t in parts)
+
+
+def device_arg(text: str) -> str:
+    """A device name ("cpu", "cuda", "cuda:N") that this machine has; the name itself is returned. Warp starts here,
+    with its log level at warnings as in ``dgn-warp`` itself, so that a bad name is the only line printed."""
+    import warp as wp
+
+    from dgn_warp.devices import resolve_device
+
+    wp.config.log_level = wp.LOG_WARNING
+    try:
+        resolve_device(text)
+    except InputError as e:
+        raise argparse.ArgumentTypeError(e.reason) from None
+    return text
+
+
+def run_script(main) -> None:
+    """Run a script's ``main()`` (the benchmarks') under the CLI's error contract: a user mistake (an InputError,
+    such as an object file that is not there) is one line on stderr and exit status 2, not a traceback."""
+    try:
+        main()
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
 
 
 def default_out(object_arg: str) -> str:
