@@ -34,13 +34,8 @@ def positive_int(text: str) -> int:
 
 
 def seed_arg(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"'{text}' must be a non-negative integer")
-    return v
+    """A random seed: any non-negative integer."""
+    return non_negative_int(text)
 
 
 def non_negative_int(text: str) -> int:
