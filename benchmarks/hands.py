@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 
 from dgn_warp.cli.common import Parser, device_arg, positive_int, run_script, seed_arg
@@ -60,11 +59,8 @@ def main() -> None:
     from dgn_warp.pipeline.validator import validate_grasps
     from dgn_warp.warmup import compile_kernels
 
-    try:  # the objects first: a bad --objects is one line and exit 2, before any compile or compute
-        objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
-    except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    # the objects first: a bad --objects is one line and exit 2 (run_script), before any compile or compute
+    objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
     init_warp()  # holds back Warp's "no CUDA driver" warning on CPU-only machines
     device = wp.get_device(a.device)
     compile_kernels(device)

@@ -125,7 +125,6 @@ class Annealer:
         wp.copy(self.pose_prop, self.pose)
         wp.copy(self.contacts_prop, self.contacts)
         self._evaluate_proposal()
-        wp.copy(self.contacts, self.contacts_prop)  # no-op unless snap_probability marked some to snap
         wp.copy(self.current_energy, self.energy.energy)
         wp.copy(self.grad, self.pose_prop.grad)
 
@@ -215,4 +214,3 @@ class Annealer:
         wp.copy(self.pose_prop, self.pose)
         wp.copy(self.contacts_prop, self.contacts)
         self.energy.forward(self.pose_prop, self.contacts_prop)
-        wp.copy(self.contacts, self.contacts_prop)
