@@ -54,6 +54,7 @@ class GraspEnergy:
         self.torque_sum = z(n_grasp, wp.vec3)
         self.max_dist = 10.0 * obj.radius + 1.0  # [m] far enough that every query finds the closest point
         self.bury_reach = 0.05  # [m] hand spheres buried deeper than this are left to the reverse term
+        self.surface_reach = 0.01  # [m] the surface samples' query radius: deeper, the spheres are in the object too
         self.values = {t.name: z(n_grasp) for t in self.terms}
         self.term_buffers = {t.name: t.buffers(self) for t in self.terms}
         self.energy = z(n_grasp)
@@ -105,7 +106,9 @@ class GraspEnergy:
         return {name: value.numpy().copy() for name, value in self.values.items()}
 
     def penetration_depth(self) -> np.ndarray:
-        """(n_grasp,) [m] max penetration of the last forward pass: object points in the hand, hand in the object."""
+        """(n_grasp,) [m] max penetration of the last forward pass: object points in the hand, and the hand in the
+        object (its spheres, and samples of its collision surface, which see the rims and edges that fall between
+        the object's points)."""
         h, n, dev = self.hand, self.n_grasp, self.device
         depth = wp.zeros(n, dtype=float, device=dev)
         wp.launch(penetration.hand_penetration_depth, dim=(n, self.obj.surface_points.shape[0]), device=dev,
@@ -115,4 +118,8 @@ class GraspEnergy:
                   inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.sign_grid, self.obj.grid_origin,
                           self.obj.grid_cell, self.bury_reach,
                           self.obj.winding, self.sphere_pos], outputs=[depth])
+        wp.launch(penetration.surface_sample_depth, dim=(n, h.surface_link.shape[0]), device=dev,
+                  inputs=[self.obj.mesh.id, h.surface_link, h.surface_point, self.obj.sign_grid, self.obj.grid_origin,
+                          self.obj.grid_cell, self.surface_reach, self.obj.winding, self.link_rot, self.link_pos],
+                  outputs=[depth])
         return depth.numpy()

@@ -10,6 +10,12 @@ import warp as wp
 from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import quat_to_matrix
 from dgn_warp.kernels.fk import MAX_CHAIN
+from dgn_warp.sampling import hand_surface_samples
+
+# [m] spacing of the hand surface samples the penetration gate checks (the validator's own contact samples are as
+# far apart, ValidationConfig.sample_spacing). 3 mm finds the 1.7-3 mm a mug's rim reaches into a flat finger link
+# as well as 1 mm does, where the mug's 2000 surface samples, ~7 mm apart, find 0-0.2 mm (benchmarks/RESULTS.md).
+SURFACE_SAMPLE_SPACING = 0.003
 
 
 def link_chains(hand: HandModel) -> np.ndarray:
@@ -60,6 +66,8 @@ class HandArrays:
     cand_by_link: wp.array  # (K,) candidate indices ordered by link
     sphere_link: wp.array
     sphere_center: wp.array
+    surface_link: wp.array  # (P,) link of each hand surface sample (the penetration gate's)
+    surface_point: wp.array  # (P,) [m] link frame, SURFACE_SAMPLE_SPACING apart on the primitives' outer surface
     sphere_radius: wp.array
     sphere_pairs: wp.array
     coupling_follower: wp.array
@@ -80,6 +88,7 @@ class HandArrays:
         group_start = np.searchsorted(sorted_link, hand.contact_link, side="left").astype(np.int32)
         group_end = np.searchsorted(sorted_link, hand.contact_link, side="right").astype(np.int32)
         c = np.array(hand.couplings, dtype=np.float64).reshape(-1, 4)
+        s_link, s_point, _ = hand_surface_samples(hand, SURFACE_SAMPLE_SPACING, outer_only=True)
         return cls(
             model=hand,
             device=device,
@@ -104,6 +113,8 @@ class HandArrays:
             cand_by_link=arr(by_link, int),
             sphere_link=arr(hand.sphere_link.astype(np.int32), int),
             sphere_center=arr(hand.sphere_center.astype(f32), wp.vec3),
+            surface_link=arr(s_link.astype(np.int32), int),
+            surface_point=arr(s_point.astype(f32), wp.vec3),
             sphere_radius=arr(hand.sphere_radius.astype(f32), float),
             sphere_pairs=arr(hand.sphere_pairs.astype(np.int32), int),
             coupling_follower=arr(c[:, 0].astype(np.int32), int),

@@ -19,10 +19,11 @@ from dgn_warp.errors import InputError
 from dgn_warp.hands import GeomType
 
 if TYPE_CHECKING:
+    from dgn_warp.hands import HandModel
     from dgn_warp.objects import ObjectAsset
 
 __all__ = ["farthest_point_order", "fibonacci_sphere", "primitive_area", "primitive_points", "primitive_grid",
-           "sample_surface_points"]
+           "hand_surface_samples", "sample_surface_points"]
 
 
 def farthest_point_order(points: np.ndarray, k: int, *, start: int = 0) -> np.ndarray:
@@ -130,6 +131,40 @@ def primitive_grid(geom_type: GeomType, size: np.ndarray, spacing: float) -> tup
     if geom_type == GeomType.BOX:
         return _box_grid(size, spacing)
     return _sphere_grid(size[0], spacing)
+
+
+
+def hand_surface_samples(hand: HandModel, spacing: float = 0.002, *,
+                         outer_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points on the hand's collision primitives, roughly ``spacing`` [m] apart, in their link frames.
+
+    Returns ``(link (P,) int32, point (P, 3) [m], normal (P, 3) outward unit)``. Deterministic (a grid per
+    surface patch, no randomness). By default points of one geom that lie inside another geom of the same hand are
+    kept: validation's touch test only asks "is this link near the object", where that is harmless.
+    ``outer_only`` drops the points buried inside another primitive of the same link, which lie under the link's
+    surface rather than on it (the penetration gate measures depths from them, ``dgn_warp.hand_arrays``).
+    """
+    from dgn_warp.hands.kinematics import quat_to_matrix
+    from dgn_warp.hands.primitives import primitive_sdf
+
+    rot = [quat_to_matrix(q) for q in hand.geom_quat]
+    links, pts, nrms = [], [], []
+    for g in range(len(hand.geom_names)):
+        p, n = primitive_grid(GeomType(int(hand.geom_type[g])), hand.geom_size[g], spacing)
+        p, n = p @ rot[g].T + hand.geom_pos[g], n @ rot[g].T
+        if outer_only:
+            buried = np.zeros(len(p), dtype=bool)
+            for o in np.flatnonzero(hand.geom_link == hand.geom_link[g]):
+                if o != g:  # the other geom's frame: q = R^T (x - c)
+                    d, _, _ = primitive_sdf(int(hand.geom_type[o]), hand.geom_size[o], (p - hand.geom_pos[o]) @ rot[o])
+                    buried |= d < -1e-6
+            p, n = p[~buried], n[~buried]
+        pts.append(p)
+        nrms.append(n)
+        links.append(np.full(len(p), hand.geom_link[g], dtype=np.int32))
+    if not pts:
+        return np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(links), np.concatenate(pts), np.concatenate(nrms)
 
 
 def _sphere_grid(radius: float, spacing: float):

@@ -21,7 +21,8 @@ from dgn_warp.kernels import validation as validation_kernels
 from dgn_warp.kernels.object_sdf import object_sdf_points
 from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.validation import ValidationConfig, ValidationSolver
-from dgn_warp.validation_scene import build_model, hand_surface_samples, presqueeze_targets_batched
+from dgn_warp.sampling import hand_surface_samples
+from dgn_warp.validation_scene import build_model, presqueeze_targets_batched
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """The Newton scene for grasp validation: the hand (built from a :class:`~dgn_warp.hands.HandModel`, not from its
-MJCF), the object (its convex parts) and the host-side geometry the protocol needs (hand surface samples, the
-pre-squeeze).
+MJCF), the object (its convex parts) and the host-side geometry the protocol needs (the pre-squeeze; the hand surface
+samples are :func:`dgn_warp.sampling.hand_surface_samples`).
 
 Scene frame. Every world is laid out in the **palm frame**: the palm (link 0) is welded to the world at the
 identity, and the object is placed at the inverse of the grasp's root pose. The world has *no* gravity; gravity acts
@@ -20,29 +20,6 @@ import warp as wp
 
 from dgn_warp.hands import GeomType, HandModel
 from dgn_warp.hands.kinematics import link_transforms, quat_to_matrix
-from dgn_warp.sampling import primitive_grid
-
-
-# ------------------------------------------------------------------------------------------------ hand surface
-
-
-def hand_surface_samples(hand: HandModel, spacing: float = 0.002) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points on the hand's collision primitives, roughly ``spacing`` [m] apart, in their link frames.
-
-    Returns ``(link (P,) int32, point (P, 3) [m], normal (P, 3) outward unit)``. Deterministic (a grid per
-    surface patch, no randomness). Points of one geom that lie inside another geom of the same hand are kept; they
-    only ever matter as "is this link near the object", where that is harmless.
-    """
-    links, pts, nrms = [], [], []
-    for g in range(len(hand.geom_names)):
-        p, n = primitive_grid(GeomType(int(hand.geom_type[g])), hand.geom_size[g], spacing)
-        R = quat_to_matrix(hand.geom_quat[g])
-        pts.append(p @ R.T + hand.geom_pos[g])
-        nrms.append(n @ R.T)
-        links.append(np.full(len(p), hand.geom_link[g], dtype=np.int32))
-    if not pts:
-        return np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3))
-    return np.concatenate(links), np.concatenate(pts), np.concatenate(nrms)
 
 
 # ------------------------------------------------------------------------------------------------ pre-squeeze

@@ -1,5 +1,5 @@
 """The penetration kernels Warp does not differentiate, so the module compiles no adjoints: the depth queries of
-the filter and validation, and the fused value-and-gradient form of E_pen (its two kernels and their hand-written
+the filter and validation (object points in the hand, hand spheres and hand surface samples in the object), and the fused value-and-gradient form of E_pen (its two kernels and their hand-written
 adjoints, which dgn_warp.energy_terms.Penetration records on the tape)."""
 
 import warp as wp
@@ -7,7 +7,7 @@ import warp as wp
 from dgn_warp.hands import GeomType
 
 from .geometry import sd_geom
-from .object_sdf import object_penetration, object_penetration_grad
+from .object_sdf import certainly_outside, closest_point, in_grid, object_penetration, object_penetration_grad
 
 wp.set_module_options({"enable_backward": False})
 
@@ -54,6 +54,40 @@ def sphere_depth(
                              max_dist, winding)
     if pen > 0.0:
         wp.atomic_max(depth_out, g, pen)
+
+
+
+@wp.kernel
+def surface_sample_depth(
+    # Model:
+    mesh: wp.uint64,
+    sample_link: wp.array[int],  # (P,) link of each hand surface sample
+    sample_point: wp.array[wp.vec3],  # (P,) [m] link frame
+    grid: wp.array3d[float],  # (X, Y, Z) [m] the object's sign grid (ObjectArrays.sign_grid)
+    grid_origin: wp.vec3,  # [m] corner of the grid
+    grid_cell: float,  # [m] cell edge
+    reach: float,  # [m] deepest a sample is looked for (deeper burials are the spheres' to find)
+    winding: bool,
+    # Inputs:
+    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Outputs:
+    depth_out: wp.array[float],  # (n_grasp,) [m] max depth of any hand surface sample inside the object; init to 0
+):
+    """Depth of the deepest point of the hand's collision surface inside the object. It sees what the object's
+    surface samples miss where they lie farther apart than the feature pressing into the hand (a mug's rim into a
+    flat finger link). Samples the sign grid places outside are skipped, so most cost no mesh query."""
+    g, p = wp.tid()
+    li = sample_link[p]
+    x = link_rot_in[g, li] @ sample_point[p] + link_pos_in[g, li]
+    if not in_grid(grid, grid_origin, grid_cell, x):  # the grid holds the object's bounding box
+        return
+    if certainly_outside(grid, grid_origin, grid_cell, x):
+        return
+    q = closest_point(mesh, x, reach, winding)
+    if q.result:
+        if q.sign < 0.0:
+            wp.atomic_max(depth_out, g, wp.length(x - wp.mesh_eval_position(mesh, q.face, q.u, q.v)))
 
 
 @wp.func

@@ -10,7 +10,8 @@ from dgn_warp.grasps import GraspSet
 from dgn_warp.hands.kinematics import link_transforms, matrix_to_quat, points_in_world
 from dgn_warp.pipeline.validator import Validator, validate_grasps
 from dgn_warp.validation import ValidationConfig, ValidationSolver, resolve_solver
-from dgn_warp.validation_scene import hand_surface_samples, point_jacobian, presqueeze_targets
+from dgn_warp.sampling import hand_surface_samples
+from dgn_warp.validation_scene import point_jacobian, presqueeze_targets
 
 # A thumb/index/middle pinch of the ShadowHand, found offline by a small optimization of the FK (pads of the index
 # and middle distal phalanges facing the thumb pad ~27 mm apart, the middle finger's pad on the index finger's plane).
