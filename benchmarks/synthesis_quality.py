@@ -18,7 +18,7 @@ simulation) and ``dgb`` (DexGraspBench/BODex's physics and 5 cm / 15 deg test, a
 
 Figures are over the grasps that pass the filter (the ones a dataset keeps); "all" columns cover every grasp.
 Contact distance is each grasp's largest |signed distance| over its contacts; penetration is each grasp's deepest
-object point inside the hand (or hand sphere inside the object). "failing terms" counts, over the grasps that fail
+object point inside the hand (or hand sphere or hand surface sample inside the object). "failing terms" counts, over the grasps that fail
 the filter, how many fail each term (``dgn_warp.metrics.failure_breakdown``; a grasp may fail several):
 cd = contact distance, pen = penetration, fc = E_fc, spen = E_spen, jnt = E_joints. "ms/step" is the optimizer's
 wall time divided by the steps (the whole batch per step).

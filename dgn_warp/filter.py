@@ -22,8 +22,9 @@ class FilterConfig:
     # the object; grasps whose contacts sit 2-5 mm off pass strict validation far less often (measured: about 40%
     # against 65-75% under 1 mm on the mug), so the filter keeps contacts within 2 mm.
     max_contact_distance: float = 0.002
-    # [m] deepest object point in the hand, or hand sphere in the object: the validation's own 1 mm limit, so the
-    # filter does not pass grasps that physics would fail for penetration alone
+    # [m] deepest object point in the hand, or hand sphere or hand surface sample (3 mm apart) in the object
+    # (GraspEnergy.penetration_depth): the validation's own 1 mm limit, so the filter does not pass grasps that
+    # physics would fail for penetration alone
     max_penetration: float = 0.001
 
 

@@ -6,8 +6,9 @@ choose from, and :class:`ValidationConfig`. It runs in :class:`dgn_warp.pipeline
 
 Protocol, per grasp (see ``../shared/docs/method.md``):
 
-1. **Penetration.** The deepest point of the object's surface samples inside the hand (and hand spheres in the
-   object), from :meth:`dgn_warp.pipeline.validator.Validator.penetration_depth`. Above ``max_penetration`` (1 mm)
+1. **Penetration.** The deepest point of the object's surface samples inside the hand, and of the hand's spheres
+   and collision-surface samples (3 mm apart) in the object, from
+   :meth:`dgn_warp.pipeline.validator.Validator.penetration_depth`. Above ``max_penetration`` (1 mm)
    the grasp fails both criteria; by default it is then not simulated at all (``simulate_penetrating``), so its
    displacement and rotation stay NaN.
 2. **Pre-squeeze.** For every link whose collision surface (samples ``sample_spacing`` apart) comes within

@@ -117,7 +117,8 @@ class Validator:
 
     def penetration_depth(self, grasps: GraspSet) -> np.ndarray:
         """(N,) [m] the deepest penetration per grasp: object surface samples inside the hand's collision
-        primitives, and hand spheres reaching into the object (the synthesis kernels, one contact per grasp)."""
+        primitives, hand spheres reaching into the object, and samples of the hand's collision surface inside it (the
+        synthesis kernels, one contact per grasp)."""
         from dgn_warp.grasp_energy import GraspEnergy
         from dgn_warp.hand_arrays import HandArrays
         from dgn_warp.pose import grasp_poses
