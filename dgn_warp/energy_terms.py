@@ -139,17 +139,25 @@ class Penetration(EnergyTerm):
     ``point_area`` [m^2] makes the object-points part an area integral: each point's depth counts
     (object area / points) / point_area, so a given penetration costs the same on every object size. None: the
     reference's plain sum of a fixed number of points, under which the same penetration costs more the smaller
-    the object's surface (2000 points: 43x more on a 5 mm rod than on the mug, benchmarks/RESULTS.md)."""
+    the object's surface (2000 points: 43x more on a 5 mm rod than on the mug, benchmarks/RESULTS.md).
+
+    ``surface_weight`` > 0 adds the depths of the hand's collision-surface samples inside the object
+    (``HandArrays.surface_point``, 3 mm apart, the penetration gate's), each counting ``surface_weight``: the
+    optimizer then sees the rims and edges that press into a link between the object's points, which the gate
+    rejects. Its gradient is always the fused kernel's. 0: the reference's E_pen."""
 
     name: ClassVar[str] = "E_pen"
     unit: ClassVar[str] = "m"
     weight: float = 100.0
     fused: bool = True
     point_area: float | None = None
+    surface_weight: float = 0.0
 
     def __post_init__(self):
         if self.point_area is not None and not (0.0 < self.point_area < float("inf")):
             raise ValueError(f"Penetration.point_area must be a positive area [m^2] or None, got {self.point_area}")
+        if not (0.0 <= self.surface_weight < float("inf")):
+            raise ValueError(f"Penetration.surface_weight must be >= 0, got {self.surface_weight}")
 
     def point_weight(self, obj) -> float:
         """[1] What one object point's depth counts in E_pen on ``obj`` (ObjectArrays)."""
@@ -160,10 +168,14 @@ class Penetration(EnergyTerm):
     def buffers(self, energy) -> dict:
         import warp as wp
 
+        n, G, S, L, dev = energy.n_grasp, energy.num_geoms, energy.num_spheres, energy.num_links, energy.device
+        out = {}
+        if self.surface_weight > 0:
+            out = {"link_d_rot": wp.zeros((n, L), dtype=wp.mat33, device=dev),  # dE_pen(surface) / d link rotation
+                   "link_d_pos": wp.zeros((n, L), dtype=wp.vec3, device=dev)}  # dE_pen(surface) / d link position
         if not self.fused:
-            return {}
-        n, G, S, dev = energy.n_grasp, energy.num_geoms, energy.num_spheres, energy.device
-        return {"d_rot": wp.zeros((n, G), dtype=wp.mat33, device=dev),  # dE_pen / d primitive rotation
+            return out
+        return {**out, "d_rot": wp.zeros((n, G), dtype=wp.mat33, device=dev),  # dE_pen / d primitive rotation
                 "d_pos": wp.zeros((n, G), dtype=wp.vec3, device=dev),  # dE_pen / d primitive position [1]
                 "sphere_d_pos": wp.zeros((n, S), dtype=wp.vec3, device=dev)}  # dE_pen / d sphere centre [1]
 
@@ -175,6 +187,8 @@ class Penetration(EnergyTerm):
 
         e, h, obj = energy, energy.hand, energy.obj
         n, G, S, dev = e.n_grasp, e.num_geoms, e.num_spheres, e.device
+        if self.surface_weight > 0:
+            self._launch_surface(e, value, buffers, tape)
         if not self.fused:
             wp.launch(energy_kernels.reverse_penetration, dim=(n, obj.surface_points.shape[0]), device=dev,
                       inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, self.point_weight(obj),
@@ -206,6 +220,28 @@ class Penetration(EnergyTerm):
                           inputs=[value.grad, sphere_d_pos], outputs=[e.sphere_pos.grad])
 
             tape.record_func(sphere_backward, arrays=[value, e.sphere_pos])
+
+
+    def _launch_surface(self, e, value, buffers, tape) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import penetration as penetration_kernels
+
+        h, obj, n, dev = e.hand, e.obj, e.n_grasp, e.device
+        d_rot, d_pos = buffers["link_d_rot"], buffers["link_d_pos"]
+        d_rot.zero_()
+        d_pos.zero_()
+        wp.launch(penetration_kernels.surface_penetration_fused, dim=(n, h.surface_link.shape[0]), device=dev,
+                  inputs=[obj.mesh.id, h.surface_link, h.surface_point, obj.sign_grid, obj.grid_origin,
+                          obj.grid_cell, e.surface_reach, obj.winding, float(self.surface_weight), e.link_rot,
+                          e.link_pos],
+                  outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
+        if tape is not None:
+            def surface_backward():
+                wp.launch(penetration_kernels.link_frame_adjoint, dim=(n, e.num_links), device=dev,
+                          inputs=[value.grad, d_rot, d_pos], outputs=[e.link_rot.grad, e.link_pos.grad])
+
+            tape.record_func(surface_backward, arrays=[value, e.link_rot, e.link_pos])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

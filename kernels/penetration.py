@@ -211,3 +211,62 @@ def sphere_penetration_adjoint(
 ):
     g, s = wp.tid()
     adj_sphere_pos_out[g, s] = adj_sphere_pos_out[g, s] + adj_e_pen_in[g] * d_pos_in[g, s]
+
+
+@wp.kernel
+def surface_penetration_fused(
+    # Model:
+    mesh: wp.uint64,
+    sample_link: wp.array[int],  # (P,) link of each hand surface sample
+    sample_point: wp.array[wp.vec3],  # (P,) [m] link frame
+    grid: wp.array3d[float],  # (X, Y, Z) [m] the object's sign grid (ObjectArrays.sign_grid)
+    grid_origin: wp.vec3,  # [m] corner of the grid
+    grid_cell: float,  # [m] cell edge
+    reach: float,  # [m] deepest a sample is looked for
+    winding: bool,
+    sample_weight: float,  # [1] what one sample's depth counts
+    # Inputs:
+    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
+    # Outputs:
+    e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
+    d_rot_out: wp.array2d[wp.mat33],  # (n_grasp, L) dE/d link rotation, accumulated (zeroed before)
+    d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, L) dE/d link position [1], accumulated (zeroed before)
+):
+    """The summed depth of the hand's surface samples inside the object and its gradient with respect to each
+    link's frame, in one pass (the closest point held fixed, as everywhere: d depth / dx is the unit vector from the
+    surface point into the object)."""
+    g, p = wp.tid()
+    li = sample_link[p]
+    local = sample_point[p]
+    x = link_rot_in[g, li] @ local + link_pos_in[g, li]
+    if not in_grid(grid, grid_origin, grid_cell, x):
+        return
+    if certainly_outside(grid, grid_origin, grid_cell, x):
+        return
+    q = closest_point(mesh, x, reach, winding)
+    if q.result:
+        if q.sign < 0.0:
+            diff = x - wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+            dist = wp.length(diff)
+            if dist > 1.0e-9:
+                grad = sample_weight * diff / dist
+                wp.atomic_add(e_pen_out, g, sample_weight * dist)
+                wp.atomic_add(d_rot_out, g, li, wp.outer(grad, local))
+                wp.atomic_add(d_pos_out, g, li, grad)
+
+
+@wp.kernel
+def link_frame_adjoint(
+    # Inputs:
+    adj_e_in: wp.array[float],  # (n_grasp,)
+    d_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
+    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L)
+    # Outputs:
+    adj_link_rot_out: wp.array2d[wp.mat33],  # (n_grasp, L) accumulated
+    adj_link_pos_out: wp.array2d[wp.vec3],  # (n_grasp, L) accumulated
+):
+    g, li = wp.tid()
+    a = adj_e_in[g]
+    adj_link_rot_out[g, li] = adj_link_rot_out[g, li] + a * d_rot_in[g, li]
+    adj_link_pos_out[g, li] = adj_link_pos_out[g, li] + a * d_pos_in[g, li]

@@ -116,6 +116,34 @@ def test_energy_gradients_match_central_differences(shadow, box_mesh, device, te
     np.testing.assert_allclose(ad, fd, atol=2e-2 * max(1.0, np.abs(fd).max()) * 0.1, rtol=2e-2)
 
 
+def test_surface_sample_penetration_gradient_matches_central_differences(shadow, box_mesh, device):
+    """``Penetration(surface_weight=...)``: the hand's surface samples inside the object add to E_pen, and the
+    gradient recorded by their fused kernel matches central differences of the forward pass."""
+    n, g, eps = 2, 1, 3e-5
+    p0 = _poses(shadow, box_mesh, n, 0.45)
+    contacts = _two_grasps_contacts(device)
+    plain = _energy(shadow, box_mesh, device, n)
+    E = _energy(shadow, box_mesh, device, n, _terms_with(Penetration(surface_weight=1.0)))
+    pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
+    plain.forward(pose, contacts)
+    E.forward(pose, contacts)
+    added = E.values["E_pen"].numpy() - plain.values["E_pen"].numpy()
+    assert added[g] > 1e-3, added  # the samples are inside the box at the test pose: the check is not vacuous
+    ad = _tape_gradient(E, pose, contacts, "E_pen", g) - _tape_gradient(plain, pose, contacts, "E_pen", g)
+    fd = np.zeros_like(ad)
+    for d in range(p0.shape[1]):
+        vals = []
+        for sgn in (1.0, -1.0):
+            q = wp.array(p0 + sgn * eps * (np.arange(p0.size).reshape(p0.shape) == g * p0.shape[1] + d),
+                         dtype=float, device=device)
+            E.forward(q, contacts)
+            plain.forward(q, contacts)
+            vals.append(float(E.values["E_pen"].numpy()[g] - plain.values["E_pen"].numpy()[g]))
+        fd[d] = (vals[0] - vals[1]) / (2 * eps)
+    assert np.abs(fd).max() > 1e-2
+    np.testing.assert_allclose(ad, fd, atol=2e-3 * np.abs(fd).max(), rtol=2e-2)
+
+
 def test_fk_kernel_gradcheck(shadow, device):
     """warp.autograd.gradcheck on the forward-kinematics kernel alone."""
     from dgn_warp.kernels.fk import forward_kinematics

@@ -107,6 +107,9 @@ def test_term_options_out_of_range_are_refused():
         with pytest.raises(ValueError, match="Penetration.point_area"):
             Penetration(point_area=bad)
     assert Penetration(point_area=5.17e-5).point_area == 5.17e-5
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="Penetration.surface_weight"):
+            Penetration(surface_weight=bad)
     for bad in (0.5, float("nan")):
         with pytest.raises(ValueError, match="ForceClosure.force_ratio"):
             ForceClosure(force_ratio=bad)
