@@ -3,6 +3,7 @@
     python benchmarks/hands.py                                   # every built-in hand, mug and bottle, 64 x 6000
     python benchmarks/hands.py --hands allegro,leap --num 16 --steps 2000
     python benchmarks/hands.py --hands ability --scales 0.06,0.08,0.1    # objects at several sizes
+    python benchmarks/hands.py --hands allegro --pen-surface-weight 1    # E_pen sees the hand surface samples
 
 One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
 validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
@@ -11,16 +12,18 @@ the deepest penetration [mm] (Newton validation's measurement) over the kept gra
 wall time [s]. ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``; default 0.1, the
 size the bar of issue 10 is measured at), one row each. Validation runs on the filter-passing grasps only, as the
 pipeline does. The kernels are compiled and warmed up before the first row, so rows time warm runs. Hands whose
-optional package is missing are listed and skipped.
+optional package is missing are listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)``
+(off by default).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
-from dgn_warp.cli.common import Parser, device_arg, positive_int, run_script, seed_arg
+from dgn_warp.cli.common import Parser, device_arg, non_negative_float, positive_int, run_script, seed_arg
 
 
 def _radii(text: str) -> tuple[float, ...]:
@@ -43,6 +46,9 @@ def main() -> None:
     ap.add_argument("--steps", type=positive_int, default=6000)
     ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--scales", type=_radii, default=(0.1,), help="comma-separated object radii [m] (default: 0.1)")
+    ap.add_argument("--pen-surface-weight", type=non_negative_float, default=0.0, metavar="W",
+                    help="what each hand surface sample inside the object counts in E_pen "
+                         "(Penetration.surface_weight; default 0, off)")
     a = ap.parse_args()
 
     import numpy as np
@@ -52,6 +58,7 @@ def main() -> None:
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import init_warp
+    from dgn_warp.energy_terms import DEFAULT_TERMS, Penetration
     from dgn_warp.errors import InputError
     from dgn_warp.hands import builtin_hands, load_hand
     from dgn_warp.objects import load_object
@@ -59,6 +66,8 @@ def main() -> None:
     from dgn_warp.pipeline.validator import validate_grasps
     from dgn_warp.warmup import compile_kernels
 
+    terms = tuple(dataclasses.replace(t, surface_weight=a.pen_surface_weight) if isinstance(t, Penetration) else t
+                  for t in DEFAULT_TERMS)
     # the objects first: a bad --objects is one line and exit 2 (run_script), before any compile or compute
     objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
     init_warp()  # holds back Warp's "no CUDA driver" warning on CPU-only machines
@@ -82,7 +91,8 @@ def main() -> None:
                                device=device, progress=False).grasps
                 validate_grasps(hand, obj, w, device=device, progress=False, mask=np.array([True, False]))
                 warmed = True
-            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps))
+            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps),
+                                  terms=terms)
             t = time.perf_counter()
             g = synthesize(hand, obj, cfg, device=device, progress=False).grasps
             t_synth = time.perf_counter() - t

@@ -6,7 +6,8 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --objects builtin --validate              # + the three protocols
     python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
 
-The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--distinct-contacts``,
+The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--pen-surface-weight``,
+``--distinct-contacts``,
 ``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching
 fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default.
 
@@ -101,6 +102,9 @@ def main() -> None:
     ap.add_argument("--pen-point-area", type=float, default=None, metavar="M2",
                     help="E_pen's object points as an area integral, this area per point (Penetration.point_area); "
                          "5.17e-5 is the built-in mug's")
+    ap.add_argument("--pen-surface-weight", type=float, default=0.0, metavar="W",
+                    help="what each hand surface sample inside the object counts in E_pen "
+                         "(Penetration.surface_weight)")
     ap.add_argument("--fc-force-ratio", type=float, default=None, metavar="R",
                     help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
     ap.add_argument("--distinct-contacts", action="store_true",
@@ -135,7 +139,7 @@ def main() -> None:
     from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
 
     options = {ForceClosure: {"torque_radius": a.fc_torque_radius, "force_ratio": a.fc_force_ratio},
-               Penetration: {"point_area": a.pen_point_area}}
+               Penetration: {"point_area": a.pen_point_area, "surface_weight": a.pen_surface_weight}}
     refine = {"refine_steps": a.refine_steps, "refine_distance_weight": a.refine_distance_weight}
     if a.refine_step_size is not None:
         refine["refine_step_size"] = a.refine_step_size

@@ -58,6 +58,16 @@ def positive_float(text: str) -> float:
     return v
 
 
+def non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (0 <= v < float("inf")):
+        raise argparse.ArgumentTypeError(f"'{text}' must be a non-negative finite number")
+    return v
+
+
 def positive_int_list(text: str) -> tuple[int, ...]:
     """A comma-separated list of positive integers ("8,16,32")."""
     parts = [t.strip() for t in text.split(",")]
