@@ -4,6 +4,7 @@
     python benchmarks/hands.py --hands allegro,leap --num 16 --steps 2000
     python benchmarks/hands.py --hands ability --scales 0.06,0.08,0.1    # objects at several sizes
     python benchmarks/hands.py --hands allegro --pen-surface-weight 1    # E_pen sees the hand surface samples
+    python benchmarks/hands.py --hands leap --surface-gate               # the gate measures them too
 
 One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
 validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
@@ -13,7 +14,8 @@ wall time [s]. ``--scales`` runs every object at each radius [m] (``load_object`
 size the bar of issue 10 is measured at), one row each. Validation runs on the filter-passing grasps only, as the
 pipeline does. The kernels are compiled and warmed up before the first row, so rows time warm runs. Hands whose
 optional package is missing are listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)``
-(off by default).
+and ``--surface-gate`` sets ``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by
+default).
 """
 
 from __future__ import annotations
@@ -49,6 +51,9 @@ def main() -> None:
     ap.add_argument("--pen-surface-weight", type=non_negative_float, default=0.0, metavar="W",
                     help="what each hand surface sample inside the object counts in E_pen "
                          "(Penetration.surface_weight; default 0, off)")
+    ap.add_argument("--surface-gate", action="store_true",
+                    help="the filter's and validation's penetration test also measure the hand's surface samples "
+                         "(FilterConfig / ValidationConfig.hand_surface_samples)")
     a = ap.parse_args()
 
     import numpy as np
@@ -59,6 +64,8 @@ def main() -> None:
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import init_warp
     from dgn_warp.energy_terms import DEFAULT_TERMS, Penetration
+    from dgn_warp.filter import FilterConfig
+    from dgn_warp.validation import ValidationConfig
     from dgn_warp.errors import InputError
     from dgn_warp.hands import builtin_hands, load_hand
     from dgn_warp.objects import load_object
@@ -92,14 +99,15 @@ def main() -> None:
                 validate_grasps(hand, obj, w, device=device, progress=False, mask=np.array([True, False]))
                 warmed = True
             cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps),
-                                  terms=terms)
+                                  terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
             t = time.perf_counter()
             g = synthesize(hand, obj, cfg, device=device, progress=False).grasps
             t_synth = time.perf_counter() - t
             kept = g.passed_filter
             t = time.perf_counter()
             if kept.any():
-                g = validate_grasps(hand, obj, g, device=device, progress=False, mask=kept)
+                g = validate_grasps(hand, obj, g, config=ValidationConfig(hand_surface_samples=a.surface_gate),
+                                    device=device, progress=False, mask=kept)
             t_valid = time.perf_counter() - t
             strict = g.sim_success_strict & kept
             n = int(kept.sum())

@@ -9,7 +9,8 @@ penetration, and the time per optimizer step.
 The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--pen-surface-weight``,
 ``--distinct-contacts``,
 ``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching
-fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default.
+fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default. ``--surface-gate``
+sets ``hand_surface_samples`` in ``FilterConfig`` and in every protocol's ``ValidationConfig`` (off by default).
 
 With ``--validate`` the grasps that pass the filter are validated under the three protocols of
 ``dgn-warp validate --protocol`` and printed side by side, as % of the kept grasps: ``dgn`` (DexGraspNet's
@@ -105,6 +106,9 @@ def main() -> None:
     ap.add_argument("--pen-surface-weight", type=float, default=0.0, metavar="W",
                     help="what each hand surface sample inside the object counts in E_pen "
                          "(Penetration.surface_weight)")
+    ap.add_argument("--surface-gate", action="store_true",
+                    help="the penetration test of the filter and of validation also measures the hand's surface "
+                         "samples (FilterConfig / ValidationConfig.hand_surface_samples)")
     ap.add_argument("--fc-force-ratio", type=float, default=None, metavar="R",
                     help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
     ap.add_argument("--distinct-contacts", action="store_true",
@@ -129,6 +133,7 @@ def main() -> None:
     wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
+    from dgn_warp.filter import FilterConfig
     from dgn_warp.hands import load_hand
     from dgn_warp.initialization import InitConfig
     from dgn_warp.metrics import failure_breakdown
@@ -166,8 +171,8 @@ def main() -> None:
         for name, obj in objects.items():
             size = " x ".join(f"{100 * d:.1f}" for d in np.ptp(obj.vertices, axis=0))
             cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, init=InitConfig(pinch_roll=a.pinch_roll),
-                                  annealing=annealing_config,
-                                  terms=energy_terms)
+                                  annealing=annealing_config, terms=energy_terms,
+                                  filter=FilterConfig(hand_surface_samples=a.surface_gate))
             t = time.perf_counter()
             result = synthesize(hand, obj, cfg, device=a.device, progress=False)
             dt = time.perf_counter() - t
@@ -183,11 +188,11 @@ def main() -> None:
                    f"{1000 * f(g.contact_distance_max):>11.2f} {1000 * mx:>11.2f} "
                    f"{float(np.mean(g.terms['E_fc'])):>9.3f} {ms:>8.1f} {dt:>7.1f}")
             if a.validate:
-                row += " " + protocol_cells(hand, obj, g, a.device)
+                row += " " + protocol_cells(hand, obj, g, a.device, a.surface_gate)
             print(row, flush=True)
 
 
-def protocol_cells(hand, obj, grasps, device) -> str:
+def protocol_cells(hand, obj, grasps, device, surface_gate: bool = False) -> str:
     """The validation columns of one row: kept count, % of the kept grasps succeeding under each protocol, and
     the strict failures per gravity direction."""
     import numpy as np
@@ -200,11 +205,12 @@ def protocol_cells(hand, obj, grasps, device) -> str:
     kept = np.asarray(grasps.passed_filter, dtype=bool)
     if not kept.any():
         return f"{0:>5} {'-':>6} {'-':>8} {'-':>6} {'-':>31}"
-    base = ValidationConfig()
+    base = ValidationConfig(hand_surface_samples=surface_gate)
     parts = convex_decomposition(obj, threshold=base.coacd_threshold, max_parts=base.coacd_max_parts)
     dgn = validate_grasps(hand, obj, grasps, config=base, device=device, progress=False, mask=kept,
                           object_parts=parts)
-    dgb = validate_grasps(hand, obj, grasps, config=protocol_config(ValidationProtocol.DEXGRASPBENCH),
+    dgb = validate_grasps(hand, obj, grasps,
+                          config=protocol_config(ValidationProtocol.DEXGRASPBENCH, hand_surface_samples=surface_gate),
                           device=device, progress=False, mask=kept, object_parts=parts)
     pct = lambda ok: 100.0 * float(np.mean(np.asarray(ok)[kept]))  # noqa: E731
     dirs = failure_breakdown(dgn).strict_directions

@@ -1,4 +1,6 @@
 """The terms of the grasp energy, one class each (modelled on Newton's IK objectives): E = sum_t weight_t * E_t.
+The module runs over 300 lines because the five terms are one concept, the energy's weighted sum in one fixed
+order (``DEFAULT_TERMS``), and are read together; each class is short.
 
 A term knows its name (the key in ``GraspSet.terms`` and the stage attribute ``dgn:<name>``), its unit, its weight,
 its filter threshold (``filter_max``: grasps above it fail the filter; None: the filter ignores it), the device

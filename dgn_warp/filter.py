@@ -22,10 +22,14 @@ class FilterConfig:
     # the object; grasps whose contacts sit 2-5 mm off pass strict validation far less often (measured: about 40%
     # against 65-75% under 1 mm on the mug), so the filter keeps contacts within 2 mm.
     max_contact_distance: float = 0.002
-    # [m] deepest object point in the hand, or hand sphere or hand surface sample (3 mm apart) in the object
-    # (GraspEnergy.penetration_depth): the validation's own 1 mm limit, so the filter does not pass grasps that
-    # physics would fail for penetration alone
+    # [m] deepest object point in the hand, or hand sphere in the object (GraspEnergy.penetration_depth): the
+    # validation's own 1 mm limit, so the filter does not pass grasps that physics would fail for penetration alone
     max_penetration: float = 0.001
+    # also measure the depth of the hand's collision-surface samples (3 mm apart) in the object, which see a rim or
+    # edge pressed into a flat link between the object's points (2000 on the mug, ~7 mm apart). Off: the
+    # reference's measure (object points in the hand). On it keeps the ShadowHand's grasps but rejects most of the
+    # other hands' kept grasps, which reach 1-3 mm into the object by their primitives (benchmarks/RESULTS.md).
+    hand_surface_samples: bool = False
 
 
 def filter_terms(terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> tuple[str, ...]:

@@ -105,10 +105,10 @@ class GraspEnergy:
         """Every term of the last forward pass, name -> (n_grasp,) copy."""
         return {name: value.numpy().copy() for name, value in self.values.items()}
 
-    def penetration_depth(self) -> np.ndarray:
-        """(n_grasp,) [m] max penetration of the last forward pass: object points in the hand, and the hand in the
-        object (its spheres, and samples of its collision surface, which see the rims and edges that fall between
-        the object's points)."""
+    def penetration_depth(self, hand_surface: bool = False) -> np.ndarray:
+        """(n_grasp,) [m] max penetration of the last forward pass: object points in the hand, and the hand's
+        spheres in the object; ``hand_surface`` also the hand's collision-surface samples in the object, which see
+        the rims and edges that fall between the object's points."""
         h, n, dev = self.hand, self.n_grasp, self.device
         depth = wp.zeros(n, dtype=float, device=dev)
         wp.launch(penetration.hand_penetration_depth, dim=(n, self.obj.surface_points.shape[0]), device=dev,
@@ -118,8 +118,10 @@ class GraspEnergy:
                   inputs=[self.obj.mesh.id, h.sphere_radius, self.obj.sign_grid, self.obj.grid_origin,
                           self.obj.grid_cell, self.bury_reach,
                           self.obj.winding, self.sphere_pos], outputs=[depth])
-        wp.launch(penetration.surface_sample_depth, dim=(n, h.surface_link.shape[0]), device=dev,
-                  inputs=[self.obj.mesh.id, h.surface_link, h.surface_point, self.obj.sign_grid, self.obj.grid_origin,
-                          self.obj.grid_cell, self.surface_reach, self.obj.winding, self.link_rot, self.link_pos],
-                  outputs=[depth])
+        if hand_surface:
+            wp.launch(penetration.surface_sample_depth, dim=(n, h.surface_link.shape[0]), device=dev,
+                      inputs=[self.obj.mesh.id, h.surface_link, h.surface_point, self.obj.sign_grid,
+                              self.obj.grid_origin, self.obj.grid_cell, self.surface_reach, self.obj.winding,
+                              self.link_rot, self.link_pos],
+                      outputs=[depth])
         return depth.numpy()

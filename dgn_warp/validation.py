@@ -6,8 +6,8 @@ choose from, and :class:`ValidationConfig`. It runs in :class:`dgn_warp.pipeline
 
 Protocol, per grasp (see ``../shared/docs/method.md``):
 
-1. **Penetration.** The deepest point of the object's surface samples inside the hand, and of the hand's spheres
-   and collision-surface samples (3 mm apart) in the object, from
+1. **Penetration.** The deepest point of the object's surface samples inside the hand (and hand spheres in the
+   object; with ``hand_surface_samples``, also the hand's collision-surface samples, 3 mm apart), from
    :meth:`dgn_warp.pipeline.validator.Validator.penetration_depth`. Above ``max_penetration`` (1 mm)
    the grasp fails both criteria; by default it is then not simulated at all (``simulate_penetrating``), so its
    displacement and rotation stay NaN.
@@ -141,6 +141,9 @@ class ValidationConfig:
     max_rotation_deg: float = checked(15.0, POSITIVE)  # [deg] strict criterion: rotation relative to the palm
     max_penetration: float = checked(0.001, NON_NEGATIVE)  # [m] both criteria: max penetration depth
     simulate_penetrating: bool = False  # also simulate grasps that already fail the penetration test
+    # the penetration test also measures the hand's collision-surface samples (3 mm apart) in the object, as
+    # FilterConfig.hand_surface_samples does (off: the reference's measure)
+    hand_surface_samples: bool = False
     surface_points: int = checked(2000, POSITIVE_INT)  # object surface samples for the penetration depth (the reference: 2000)
     sample_spacing: float = checked(0.003, POSITIVE)  # [m] spacing of the hand collision-surface samples (pre-squeeze, contact check)
     coacd_threshold: float = checked(0.08, POSITIVE)  # CoACD concavity threshold of the object's collision parts

@@ -2,8 +2,6 @@
 gate finding a penetration that falls between the object's surface points (a mug's rim into a flat finger link,
 benchmarks/RESULTS.md)."""
 
-import dataclasses
-
 import numpy as np
 import trimesh
 import warp as wp
@@ -109,14 +107,34 @@ def test_gate_finds_a_penetration_between_the_object_points(shadow, device):
     far_side = ball.vertices[ball.vertices[:, 2] < ball.centroid[2] - 0.5 * radius]
     obj = ObjectArrays(ball.vertices, ball.faces, far_side, device)
     pose = np.concatenate([np.zeros(3), R0[:, 0], R0[:, 1], joints]).astype(np.float32)[None]
-    got = {}
-    full = HandArrays.upload(shadow, device)
-    none = dataclasses.replace(full, surface_link=wp.zeros(0, dtype=int, device=device),
-                               surface_point=wp.zeros(0, dtype=wp.vec3, device=device))
-    for label, arrays in (("with", full), ("without", none)):
-        energy = GraspEnergy(arrays, obj, 1, 4)
-        energy.forward(wp.array(pose, dtype=float, device=device), wp.zeros((1, 4), dtype=int, device=device))
-        got[label] = float(energy.penetration_depth()[0])
+    energy = GraspEnergy(HandArrays.upload(shadow, device), obj, 1, 4)
+    energy.forward(wp.array(pose, dtype=float, device=device), wp.zeros((1, 4), dtype=int, device=device))
+    got = {label: float(energy.penetration_depth(hand_surface=on)[0]) for label, on in (("with", True),
+                                                                                         ("without", False))}
     # the nearest sample lies within ~2 mm of the deepest point, where the ball's surface is ~0.1 mm lower
     assert abs(got["with"] - depth) < 2e-4, got
     assert got["without"] < 0.5 * depth, got  # the other two measures miss it: the test needs the samples
+
+
+def test_the_filter_and_the_validator_take_the_surface_samples_when_asked(shadow):
+    """``FilterConfig.hand_surface_samples`` and ``ValidationConfig.hand_surface_samples`` reach the measure: the
+    same poses, a depth at least as large everywhere and larger somewhere, and the filter keeps no grasp it did
+    not keep before. (Short runs on the mug, where the ShadowHand's early poses reach into the rim.)"""
+    import dgn_warp as dgn
+    from dgn_warp.pipeline.validator import Validator
+
+    obj = dgn.load_object("mug", scale=0.1)
+    runs = {}
+    for on in (False, True):
+        config = dgn.SynthesisConfig(num_grasps=8, seed=1, annealing=dgn.AnnealingConfig(steps=40),
+                                     filter=dgn.FilterConfig(hand_surface_samples=on, max_penetration=0.01))
+        runs[on] = dgn.synthesize(shadow, obj, config, device="cpu", progress=False).grasps
+    off, on = runs[False], runs[True]
+    np.testing.assert_array_equal(off.joint_positions, on.joint_positions)
+    assert np.all(on.max_penetration >= off.max_penetration - 1e-7)
+    assert np.any(on.max_penetration > off.max_penetration + 1e-4), (off.max_penetration, on.max_penetration)
+    assert not np.any(on.passed_filter & ~off.passed_filter)
+    depth = {flag: Validator(shadow, obj, dgn.ValidationConfig(hand_surface_samples=flag), device="cpu",
+                             q1_friction=None).penetration_depth(off) for flag in (False, True)}
+    np.testing.assert_allclose(depth[False], off.max_penetration, atol=1e-6)
+    np.testing.assert_allclose(depth[True], on.max_penetration, atol=1e-6)

@@ -147,7 +147,7 @@ class Synthesizer:
             t = time.perf_counter()
             opt.final_evaluation()
             terms = energy.terms_numpy()
-            pen = energy.penetration_depth()
+            pen = energy.penetration_depth(hand_surface=config.filter.hand_surface_samples)
             cdist = np.abs(energy.contact_dist.numpy()).max(axis=1)
             passed = passes_filter(terms, cdist, pen, config.filter, config.terms)
             pose = opt.pose.numpy()

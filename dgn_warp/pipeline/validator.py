@@ -117,8 +117,8 @@ class Validator:
 
     def penetration_depth(self, grasps: GraspSet) -> np.ndarray:
         """(N,) [m] the deepest penetration per grasp: object surface samples inside the hand's collision
-        primitives, hand spheres reaching into the object, and samples of the hand's collision surface inside it (the
-        synthesis kernels, one contact per grasp)."""
+        primitives, hand spheres reaching into the object and, with ``ValidationConfig.hand_surface_samples``,
+        samples of the hand's collision surface inside it (the synthesis kernels, one contact per grasp)."""
         from dgn_warp.grasp_energy import GraspEnergy
         from dgn_warp.hand_arrays import HandArrays
         from dgn_warp.pose import grasp_poses
@@ -133,7 +133,7 @@ class Validator:
         energy = self._penetration[n]
         pose = wp.array(grasp_poses(grasps), dtype=float, device=self.device)
         energy.forward(pose, wp.zeros((n, 1), dtype=int, device=self.device))
-        return energy.penetration_depth()
+        return energy.penetration_depth(hand_surface=self.config.hand_surface_samples)
 
     # -- the protocol
 
