@@ -25,7 +25,8 @@ import dataclasses
 import os
 import time
 
-from dgn_warp.cli.common import Parser, device_arg, non_negative_float, positive_int, run_script, seed_arg
+from dgn_warp.cli.common import (Parser, add_penetration_options, device_arg, positive_int, run_script,
+                                 seed_arg)
 
 
 def _radii(text: str) -> tuple[float, ...]:
@@ -48,12 +49,7 @@ def main() -> None:
     ap.add_argument("--steps", type=positive_int, default=6000)
     ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--scales", type=_radii, default=(0.1,), help="comma-separated object radii [m] (default: 0.1)")
-    ap.add_argument("--pen-surface-weight", type=non_negative_float, default=0.0, metavar="W",
-                    help="what each hand surface sample inside the object counts in E_pen "
-                         "(Penetration.surface_weight; default 0, off)")
-    ap.add_argument("--surface-gate", action="store_true",
-                    help="the filter's and validation's penetration test also measure the hand's surface samples "
-                         "(FilterConfig / ValidationConfig.hand_surface_samples)")
+    add_penetration_options(ap)
     a = ap.parse_args()
 
     import numpy as np

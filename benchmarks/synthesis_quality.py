@@ -42,7 +42,8 @@ import sys
 import tempfile
 import time
 
-from dgn_warp.cli.common import Parser, device_arg, non_negative_int, positive_int, run_script, seed_arg
+from dgn_warp.cli.common import (Parser, add_penetration_options, device_arg, non_negative_int, positive_int,
+                                 run_script, seed_arg)
 
 THIN_SHAPES = ("plate3mm", "bowl", "cup", "rod5mm", "flatbox")
 BUILTIN = ("mug", "bottle", "plate", "box", "cylinder", "sphere")
@@ -103,12 +104,7 @@ def main() -> None:
     ap.add_argument("--pen-point-area", type=float, default=None, metavar="M2",
                     help="E_pen's object points as an area integral, this area per point (Penetration.point_area); "
                          "5.17e-5 is the built-in mug's")
-    ap.add_argument("--pen-surface-weight", type=float, default=0.0, metavar="W",
-                    help="what each hand surface sample inside the object counts in E_pen "
-                         "(Penetration.surface_weight)")
-    ap.add_argument("--surface-gate", action="store_true",
-                    help="the penetration test of the filter and of validation also measures the hand's surface "
-                         "samples (FilterConfig / ValidationConfig.hand_surface_samples)")
+    add_penetration_options(ap)
     ap.add_argument("--fc-force-ratio", type=float, default=None, metavar="R",
                     help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
     ap.add_argument("--distinct-contacts", action="store_true",

@@ -208,7 +208,7 @@ class Penetration(EnergyTerm):
                   outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
             def reverse_backward():
-                wp.launch(penetration_kernels.reverse_penetration_adjoint, dim=(n, G), device=dev,
+                wp.launch(penetration_kernels.frame_adjoint, dim=(n, G), device=dev,
                           inputs=[value.grad, d_rot, d_pos], outputs=[e.geom_rot.grad, e.geom_pos.grad])
 
             tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
@@ -240,7 +240,7 @@ class Penetration(EnergyTerm):
                   outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
             def surface_backward():
-                wp.launch(penetration_kernels.link_frame_adjoint, dim=(n, e.num_links), device=dev,
+                wp.launch(penetration_kernels.frame_adjoint, dim=(n, e.num_links), device=dev,
                           inputs=[value.grad, d_rot, d_pos], outputs=[e.link_rot.grad, e.link_pos.grad])
 
             tape.record_func(surface_backward, arrays=[value, e.link_rot, e.link_pos])

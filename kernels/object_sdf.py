@@ -143,3 +143,24 @@ def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp
                     if dist > 1.0e-9:
                         grad = diff / dist
     return pen, grad
+
+
+@wp.func
+def point_depth_grad(mesh: wp.uint64, x: wp.vec3, grid: wp.array3d[float], origin: wp.vec3, cell: float,
+                     reach: float, winding: bool):
+    """How deep [m] the point ``x`` lies inside the object, looked for to ``reach`` [m] (0 outside or deeper), and
+    its gradient with respect to ``x`` (the unit vector from the closest surface point into the object, that point
+    held fixed). Points the sign grid proves outside, and points off the grid, cost no mesh query."""
+    depth = float(0.0)
+    grad = wp.vec3(0.0)
+    if in_grid(grid, origin, cell, x):  # the grid holds the object's bounding box
+        if not certainly_outside(grid, origin, cell, x):
+            q = closest_point(mesh, x, reach, winding)
+            if q.result:
+                if q.sign < 0.0:
+                    diff = x - wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+                    dist = wp.length(diff)
+                    if dist > 1.0e-9:
+                        depth = dist
+                        grad = diff / dist
+    return depth, grad

@@ -8,7 +8,7 @@ import warp as wp
 from dgn_warp.hands import GeomType
 
 from .geometry import sd_geom
-from .object_sdf import certainly_outside, closest_point, in_grid, object_penetration, object_penetration_grad
+from .object_sdf import object_penetration, object_penetration_grad, point_depth_grad
 
 wp.set_module_options({"enable_backward": False})
 
@@ -57,7 +57,6 @@ def sphere_depth(
         wp.atomic_max(depth_out, g, pen)
 
 
-
 @wp.kernel
 def surface_sample_depth(
     # Model:
@@ -80,15 +79,10 @@ def surface_sample_depth(
     flat finger link). Samples the sign grid places outside are skipped, so most cost no mesh query."""
     g, p = wp.tid()
     li = sample_link[p]
-    x = link_rot_in[g, li] @ sample_point[p] + link_pos_in[g, li]
-    if not in_grid(grid, grid_origin, grid_cell, x):  # the grid holds the object's bounding box
-        return
-    if certainly_outside(grid, grid_origin, grid_cell, x):
-        return
-    q = closest_point(mesh, x, reach, winding)
-    if q.result:
-        if q.sign < 0.0:
-            wp.atomic_max(depth_out, g, wp.length(x - wp.mesh_eval_position(mesh, q.face, q.u, q.v)))
+    depth, grad = point_depth_grad(mesh, link_rot_in[g, li] @ sample_point[p] + link_pos_in[g, li], grid,
+                                   grid_origin, grid_cell, reach, winding)
+    if depth > 0.0:
+        wp.atomic_max(depth_out, g, depth)
 
 
 @wp.func
@@ -161,19 +155,21 @@ def reverse_penetration_fused(
 
 
 @wp.kernel
-def reverse_penetration_adjoint(
+def frame_adjoint(
     # Inputs:
     adj_e_pen_in: wp.array[float],  # (n_grasp,) incoming gradient
-    d_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G)
-    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, G)
+    d_rot_in: wp.array2d[wp.mat33],  # (n_grasp, F) dE_pen / d frame rotation, F = primitives or links
+    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, F) dE_pen / d frame position
     # Outputs:
-    adj_geom_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G) accumulated
-    adj_geom_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) accumulated
+    adj_rot_out: wp.array2d[wp.mat33],  # (n_grasp, F) accumulated
+    adj_pos_out: wp.array2d[wp.vec3],  # (n_grasp, F) accumulated
 ):
+    """The backward step of a fused penetration kernel whose gradient is per frame: the primitives' frames
+    (``reverse_penetration_fused``) or the links' (``surface_penetration_fused``)."""
     g, i = wp.tid()
     a = adj_e_pen_in[g]
-    adj_geom_rot_out[g, i] = adj_geom_rot_out[g, i] + a * d_rot_in[g, i]
-    adj_geom_pos_out[g, i] = adj_geom_pos_out[g, i] + a * d_pos_in[g, i]
+    adj_rot_out[g, i] = adj_rot_out[g, i] + a * d_rot_in[g, i]
+    adj_pos_out[g, i] = adj_pos_out[g, i] + a * d_pos_in[g, i]
 
 
 @wp.kernel
@@ -239,34 +235,10 @@ def surface_penetration_fused(
     g, p = wp.tid()
     li = sample_link[p]
     local = sample_point[p]
-    x = link_rot_in[g, li] @ local + link_pos_in[g, li]
-    if not in_grid(grid, grid_origin, grid_cell, x):
-        return
-    if certainly_outside(grid, grid_origin, grid_cell, x):
-        return
-    q = closest_point(mesh, x, reach, winding)
-    if q.result:
-        if q.sign < 0.0:
-            diff = x - wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-            dist = wp.length(diff)
-            if dist > 1.0e-9:
-                grad = sample_weight * diff / dist
-                wp.atomic_add(e_pen_out, g, sample_weight * dist)
-                wp.atomic_add(d_rot_out, g, li, wp.outer(grad, local))
-                wp.atomic_add(d_pos_out, g, li, grad)
+    depth, grad = point_depth_grad(mesh, link_rot_in[g, li] @ local + link_pos_in[g, li], grid, grid_origin,
+                                   grid_cell, reach, winding)
+    if depth > 0.0:
+        wp.atomic_add(e_pen_out, g, sample_weight * depth)
+        wp.atomic_add(d_rot_out, g, li, wp.outer(sample_weight * grad, local))
+        wp.atomic_add(d_pos_out, g, li, sample_weight * grad)
 
-
-@wp.kernel
-def link_frame_adjoint(
-    # Inputs:
-    adj_e_in: wp.array[float],  # (n_grasp,)
-    d_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
-    d_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L)
-    # Outputs:
-    adj_link_rot_out: wp.array2d[wp.mat33],  # (n_grasp, L) accumulated
-    adj_link_pos_out: wp.array2d[wp.vec3],  # (n_grasp, L) accumulated
-):
-    g, li = wp.tid()
-    a = adj_e_in[g]
-    adj_link_rot_out[g, li] = adj_link_rot_out[g, li] + a * d_rot_in[g, li]
-    adj_link_pos_out[g, li] = adj_link_pos_out[g, li] + a * d_pos_in[g, li]

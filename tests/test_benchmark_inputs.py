@@ -17,7 +17,7 @@ CASES = [
     ("hands.py", ["--steps", "-1"], "--steps"),
     ("hands.py", ["--scales", "0"], "--scales"),
     ("hands.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),
-    ("synthesis_quality.py", ["--pen-surface-weight", "-1"], "surface_weight"),
+    ("synthesis_quality.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),
     ("end_to_end.py", ["--device", "tpu"], "--device"),
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),

@@ -68,6 +68,18 @@ def non_negative_float(text: str) -> float:
     return v
 
 
+def add_penetration_options(parser: argparse.ArgumentParser) -> None:
+    """The benchmark scripts' flags for the hand-surface penetration options, one definition for all of them:
+    ``--pen-surface-weight W`` (``Penetration.surface_weight``) and ``--surface-gate``
+    (``FilterConfig`` / ``ValidationConfig.hand_surface_samples``)."""
+    parser.add_argument("--pen-surface-weight", type=non_negative_float, default=0.0, metavar="W",
+                        help="what each hand surface sample inside the object counts in E_pen "
+                             "(Penetration.surface_weight; default 0, off)")
+    parser.add_argument("--surface-gate", action="store_true",
+                        help="the penetration test of the filter and of validation also measures the hand's "
+                             "surface samples (FilterConfig / ValidationConfig.hand_surface_samples)")
+
+
 def positive_int_list(text: str) -> tuple[int, ...]:
     """A comma-separated list of positive integers ("8,16,32")."""
     parts = [t.strip() for t in text.split(",")]
