@@ -12,8 +12,9 @@ from dgn_warp.hands.kinematics import quat_to_matrix
 from dgn_warp.kernels.fk import MAX_CHAIN
 from dgn_warp.sampling import hand_surface_samples
 
-# [m] spacing of the hand surface samples the penetration gate checks (the validator's own contact samples are as
-# far apart, ValidationConfig.sample_spacing). 3 mm finds the 1.7-3 mm a mug's rim reaches into a flat finger link
+# [m] spacing of the hand surface samples that FilterConfig / ValidationConfig.hand_surface_samples and
+# Penetration.surface_weight measure (the validator's own contact samples are as far apart,
+# ValidationConfig.sample_spacing). 3 mm finds the 1.7-3 mm a mug's rim reaches into a flat finger link
 # as well as 1 mm does, where the mug's 2000 surface samples, ~7 mm apart, find 0-0.2 mm (benchmarks/RESULTS.md).
 SURFACE_SAMPLE_SPACING = 0.003
 
@@ -66,7 +67,7 @@ class HandArrays:
     cand_by_link: wp.array  # (K,) candidate indices ordered by link
     sphere_link: wp.array
     sphere_center: wp.array
-    surface_link: wp.array  # (P,) link of each hand surface sample (the penetration gate's)
+    surface_link: wp.array  # (P,) link of each hand surface sample (the optional penetration measure's)
     surface_point: wp.array  # (P,) [m] link frame, SURFACE_SAMPLE_SPACING apart on the primitives' outer surface
     sphere_radius: wp.array
     sphere_pairs: wp.array

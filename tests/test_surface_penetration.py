@@ -1,4 +1,4 @@
-"""The penetration gate's hand surface samples: the samples themselves, their depth kernel against trimesh, and the
+"""The optional hand-surface penetration measure (FilterConfig / ValidationConfig.hand_surface_samples): the samples
 gate finding a penetration that falls between the object's surface points (a mug's rim into a flat finger link,
 benchmarks/RESULTS.md)."""
 
