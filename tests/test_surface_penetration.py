@@ -1,6 +1,6 @@
 """The optional hand-surface penetration measure (FilterConfig / ValidationConfig.hand_surface_samples): the samples
-gate finding a penetration that falls between the object's surface points (a mug's rim into a flat finger link,
-benchmarks/RESULTS.md)."""
+themselves, their depth kernel against trimesh, and the measure finding a penetration that falls between the
+object's surface points (a mug's rim into a flat finger link, benchmarks/RESULTS.md)."""
 
 import numpy as np
 import trimesh
