@@ -57,8 +57,9 @@ def test_surface_sample_depth_matches_trimesh(shadow, device):
                     for a, ax in zip(rng.uniform(0, 2 * np.pi, n), axes)])
     # the palm centre placed near the mug's surface, so most hands cut into it by millimetres to centimetres, and two
     # far off it
-    surface, face = mesh.sample(n, return_index=True)
-    offset = np.concatenate([[0.2, 0.2], rng.uniform(-0.005, 0.03, n - 2)])
+    face = rng.integers(len(mesh.faces), size=n)  # face centres picked by numpy, the same under every trimesh
+    surface = mesh.triangles_center[face]
+    offset = np.concatenate([[0.5, 0.5], rng.uniform(-0.005, 0.03, n - 2)])  # 0.5 m: beyond the hand's length
     centre = surface + mesh.face_normals[face] * offset[:, None]
     root = centre - np.einsum("nij,j->ni", rot, shadow.palm_center)
     R, p = link_transforms(shadow, np.tile(shadow.canonical_joints, (n, 1)), rot, root)
