@@ -144,9 +144,9 @@ class Penetration(EnergyTerm):
     the object's surface (2000 points: 43x more on a 5 mm rod than on the mug, benchmarks/RESULTS.md).
 
     ``surface_weight`` > 0 adds the depths of the hand's collision-surface samples inside the object
-    (``HandArrays.surface_point``, 3 mm apart, the penetration gate's), each counting ``surface_weight``: the
-    optimizer then sees the rims and edges that press into a link between the object's points, which the gate
-    rejects. Its gradient is always the fused kernel's. 0: the reference's E_pen."""
+    (``HandArrays.surface_point``, 3 mm apart, the samples ``FilterConfig.hand_surface_samples`` measures), each
+    counting ``surface_weight``: the optimizer then sees the rims and edges that press into a link between the
+    object's points, which that measure rejects. Its gradient is always the fused kernel's. 0: the reference's E_pen."""
 
     name: ClassVar[str] = "E_pen"
     unit: ClassVar[str] = "m"
@@ -222,7 +222,6 @@ class Penetration(EnergyTerm):
                           inputs=[value.grad, sphere_d_pos], outputs=[e.sphere_pos.grad])
 
             tape.record_func(sphere_backward, arrays=[value, e.sphere_pos])
-
 
     def _launch_surface(self, e, value, buffers, tape) -> None:
         import warp as wp

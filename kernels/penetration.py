@@ -1,7 +1,7 @@
 """The penetration kernels Warp does not differentiate, so the module compiles no adjoints: the depth queries of
 the filter and validation (object points in the hand; hand spheres and hand surface samples in the object), and
-the fused value-and-gradient form of E_pen (its two kernels and their hand-written
-adjoints, which dgn_warp.energy_terms.Penetration records on the tape)."""
+the fused value-and-gradient form of E_pen (its kernels and their hand-written adjoints, which
+dgn_warp.energy_terms.Penetration records on the tape)."""
 
 import warp as wp
 
