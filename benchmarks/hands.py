@@ -5,6 +5,7 @@
     python benchmarks/hands.py --hands ability --scales 0.06,0.08,0.1    # objects at several sizes
     python benchmarks/hands.py --hands allegro --pen-surface-weight 1    # E_pen sees the hand surface samples
     python benchmarks/hands.py --hands leap --surface-gate               # the gate measures them too
+    python benchmarks/hands.py --hands ability --fc-friction 0.5 --fc-weight 3   # E_fc's gravity-load form
 
 One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
 validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
@@ -15,7 +16,8 @@ size the bar of issue 10 is measured at), one row each. Validation runs on the f
 pipeline does. The kernels are compiled and warmed up before the first row, so rows time warm runs. Hands whose
 optional package is missing are listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)``
 and ``--surface-gate`` sets ``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by
-default).
+default). ``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields
+of those names (``friction`` off by default: the reference's E_fc).
 """
 
 from __future__ import annotations
@@ -23,10 +25,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import sys
 import time
 
-from dgn_warp.cli.common import (Parser, add_penetration_options, device_arg, positive_int, run_script,
-                                 seed_arg)
+from dgn_warp.cli.common import (Parser, add_force_closure_options, add_penetration_options, device_arg,
+                                 force_closure_fields, positive_int, run_script, seed_arg)
 
 
 def _radii(text: str) -> tuple[float, ...]:
@@ -50,6 +53,7 @@ def main() -> None:
     ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--scales", type=_radii, default=(0.1,), help="comma-separated object radii [m] (default: 0.1)")
     add_penetration_options(ap)
+    add_force_closure_options(ap)
     a = ap.parse_args()
 
     import numpy as np
@@ -59,7 +63,7 @@ def main() -> None:
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import init_warp
-    from dgn_warp.energy_terms import DEFAULT_TERMS, Penetration
+    from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
     from dgn_warp.filter import FilterConfig
     from dgn_warp.validation import ValidationConfig
     from dgn_warp.errors import InputError
@@ -69,8 +73,12 @@ def main() -> None:
     from dgn_warp.pipeline.validator import validate_grasps
     from dgn_warp.warmup import compile_kernels
 
-    terms = tuple(dataclasses.replace(t, surface_weight=a.pen_surface_weight) if isinstance(t, Penetration) else t
-                  for t in DEFAULT_TERMS)
+    options = {Penetration: {"surface_weight": a.pen_surface_weight}, ForceClosure: force_closure_fields(a)}
+    try:  # a term's own checks (e.g. --fc-friction with a field it conflicts with) are a usage error
+        terms = tuple(dataclasses.replace(t, **options.get(type(t), {})) for t in DEFAULT_TERMS)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)  # one line, exit status 2 as for a usage error
+        sys.exit(2)
     # the objects first: a bad --objects is one line and exit 2 (run_script), before any compile or compute
     objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
     init_warp()  # holds back Warp's "no CUDA driver" warning on CPU-only machines

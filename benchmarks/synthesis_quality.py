@@ -6,8 +6,8 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --objects builtin --validate              # + the three protocols
     python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
 
-The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--pen-point-area``, ``--pen-surface-weight``,
-``--distinct-contacts``,
+The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--fc-friction``, ``--fc-load``, ``--fc-weight``,
+``--fc-filter-max``, ``--pen-point-area``, ``--pen-surface-weight``, ``--distinct-contacts``,
 ``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching
 fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default. ``--surface-gate``
 sets ``hand_surface_samples`` in ``FilterConfig`` and in every protocol's ``ValidationConfig`` (off by default).
@@ -42,8 +42,8 @@ import sys
 import tempfile
 import time
 
-from dgn_warp.cli.common import (Parser, add_penetration_options, device_arg, non_negative_int, positive_int,
-                                 run_script, seed_arg)
+from dgn_warp.cli.common import (Parser, add_force_closure_options, add_penetration_options, device_arg,
+                                 force_closure_fields, non_negative_int, positive_int, run_script, seed_arg)
 
 THIN_SHAPES = ("plate3mm", "bowl", "cup", "rod5mm", "flatbox")
 BUILTIN = ("mug", "bottle", "plate", "box", "cylinder", "sphere")
@@ -105,6 +105,7 @@ def main() -> None:
                     help="E_pen's object points as an area integral, this area per point (Penetration.point_area); "
                          "5.17e-5 is the built-in mug's")
     add_penetration_options(ap)
+    add_force_closure_options(ap)
     ap.add_argument("--fc-force-ratio", type=float, default=None, metavar="R",
                     help="E_fc's contact forces free in [1, R] (ForceClosure.force_ratio)")
     ap.add_argument("--distinct-contacts", action="store_true",
@@ -139,7 +140,8 @@ def main() -> None:
 
     from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
 
-    options = {ForceClosure: {"torque_radius": a.fc_torque_radius, "force_ratio": a.fc_force_ratio},
+    options = {ForceClosure: {"torque_radius": a.fc_torque_radius, "force_ratio": a.fc_force_ratio,
+                              **force_closure_fields(a)},
                Penetration: {"point_area": a.pen_point_area, "surface_weight": a.pen_surface_weight}}
     refine = {"refine_steps": a.refine_steps, "refine_distance_weight": a.refine_distance_weight}
     if a.refine_step_size is not None:

@@ -62,7 +62,18 @@ class ForceClosure(EnergyTerm):
 
     ``torque_radius``: r is the object's radius (``ObjectArrays.radius``), so the torque part is dimensionless and
     weighs the same on every object size; False: r = 1 m, as the reference (which sums x_i x n_i in metres and so,
-    on a 10 cm object, weighs torques ~100x less than forces)."""
+    on a 10 cm object, weighs torques ~100x less than forces).
+
+    ``friction``: None keeps the cancelling of normals above. A Coulomb coefficient mu instead scores how well the
+    contacts hold the object against the validator's test: for each of the 6 gravity directions d (+-x, +-y, +-z of
+    the object frame) a load ``load`` d acts at the object's centre of mass c, and the contacts push with forces
+    f_i in their friction cones, pushes capped at 1 (``kernels.contact_forces.gravity_resisting_forces``, a
+    projected-gradient solve per evaluation). E_fc = sum_d min_f |sum_i f_i + load d|^2 + |s sum_i (x_i - c) x
+    f_i|^2: 0 when every direction is held, up to 6 load^2 when none is. Unlike cancelling normals it sees where
+    the centre of mass lies (a pinch off it cannot stop the object turning) and that friction lets contacts
+    oppose at an angle. The gradient holds each contact's push and friction force fixed, its direction turning
+    with the normal. Here s is always 1 / the object's radius (``torque_radius`` is for the cancelling form): a
+    load's torque about c matters as much as its force on every object size."""
 
     name: ClassVar[str] = "E_fc"
     unit: ClassVar[str] = "1"
@@ -71,19 +82,36 @@ class ForceClosure(EnergyTerm):
     torque_radius: bool = False
     force_ratio: float | None = None
     force_iterations: int = 32  # projected-gradient steps of the force magnitudes (with force_ratio)
+    friction: float | None = None  # [1] Coulomb coefficient of the gravity-load form (None: cancelling normals)
+    load: float = 0.5  # [1] the gravity load of the friction form, in units of one contact's largest push
+    load_iterations: int = 64  # accelerated projected-gradient steps of the friction form's forces
 
     def __post_init__(self):
         if self.force_ratio is not None and not (self.force_ratio >= 1.0):
             raise ValueError(f"ForceClosure.force_ratio must be >= 1 or None, got {self.force_ratio}")
         if not self.force_iterations >= 1:
             raise ValueError(f"ForceClosure.force_iterations must be >= 1, got {self.force_iterations}")
+        if self.friction is not None and not (self.friction >= 0.0):
+            raise ValueError(f"ForceClosure.friction must be >= 0 or None, got {self.friction}")
+        if self.friction is not None and self.force_ratio is not None:
+            raise ValueError("ForceClosure: friction and force_ratio are two forms of E_fc; set one")
+        if not self.load_iterations >= 1:
+            raise ValueError(f"ForceClosure.load_iterations must be >= 1, got {self.load_iterations}")
+        if not (self.load > 0.0):
+            raise ValueError(f"ForceClosure.load must be > 0, got {self.load}")
 
     def buffers(self, energy) -> dict:
         import warp as wp
 
+        n, c, dev = energy.n_grasp, energy.n_contact, energy.device
+        if self.friction is not None:
+            return {"push": wp.zeros((n, 6, c), dtype=float, device=dev),  # [1] per load direction
+                    "tangent": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1]
+                    "lookahead": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1] the solve's scratch
+                    "load_force": wp.zeros((n, 6), dtype=wp.vec3, device=dev, requires_grad=True),
+                    "load_torque": wp.zeros((n, 6), dtype=wp.vec3, device=dev, requires_grad=True)}
         if self.force_ratio is None:
             return {}
-        n, c, dev = energy.n_grasp, energy.n_contact, energy.device
         return {"magnitude": wp.zeros((n, c), dtype=float, device=dev),  # [1] best force magnitudes
                 "force_sum": wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=True),  # sum w_i n_i
                 "torque_sum": wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=True)}  # [m] sum w_i x_i x n_i
@@ -96,6 +124,9 @@ class ForceClosure(EnergyTerm):
 
         e, dev = energy, energy.device
         torque_scale = 1.0 / e.obj.radius if self.torque_radius else 1.0
+        if self.friction is not None:
+            self._launch_gravity(e, value, buffers, 1.0 / e.obj.radius)
+            return
         force_sum, torque_sum = e.force_sum, e.torque_sum
         if self.force_ratio is not None:
             magnitude, force_sum, torque_sum = buffers["magnitude"], buffers["force_sum"], buffers["torque_sum"]
@@ -108,6 +139,25 @@ class ForceClosure(EnergyTerm):
                       inputs=[magnitude, e.contact_pos, e.contact_normal], outputs=[force_sum, torque_sum])
         wp.launch(energy_kernels.force_closure, dim=e.n_grasp, device=dev,
                   inputs=[torque_scale, force_sum, torque_sum], outputs=[value])
+
+    def _launch_gravity(self, e, value, buffers, torque_scale) -> None:
+        import warp as wp
+
+        from dgn_warp.kernels import contact_forces
+        from dgn_warp.kernels import energy as energy_kernels
+
+        dev, com = e.device, wp.vec3(*e.obj.center_of_mass.tolist())
+        wp.launch(contact_forces.gravity_resisting_forces, dim=(e.n_grasp, 6), device=dev, record_tape=False,
+                  inputs=[torque_scale, float(self.friction), float(self.load), com, int(self.load_iterations),
+                          e.contact_pos, e.contact_normal],
+                  outputs=[buffers["push"], buffers["tangent"], buffers["lookahead"]])
+        buffers["load_force"].zero_()
+        buffers["load_torque"].zero_()
+        wp.launch(energy_kernels.resisting_wrench_sums, dim=(e.n_grasp, 6, e.n_contact), device=dev,
+                  inputs=[torque_scale, com, buffers["push"], buffers["tangent"], e.contact_pos, e.contact_normal],
+                  outputs=[buffers["load_force"], buffers["load_torque"]])
+        wp.launch(energy_kernels.gravity_residual, dim=(e.n_grasp, 6), device=dev,
+                  inputs=[float(self.load), buffers["load_force"], buffers["load_torque"]], outputs=[value])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

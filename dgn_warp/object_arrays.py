@@ -53,6 +53,19 @@ class ObjectArrays:
                   outputs=[self.sign_grid])
 
     @functools.cached_property
+    def center_of_mass(self) -> np.ndarray:
+        """(3,) [m] object frame: the solid's centroid at uniform density (signed tetrahedra from the origin), or
+        the surface's area centroid where the mesh encloses no volume; computed on first use
+        (``ForceClosure.friction`` applies its loads here, as the validator applies gravity)."""
+        tri = self._vertices[self._faces]
+        det = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
+        volume = det.sum() / 6.0
+        if abs(volume) > 1e-9 * self.radius ** 3:
+            return (det[:, None] * tri.sum(axis=1)).sum(axis=0) / (24.0 * volume)
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / max(area.sum(), 1e-30)
+
+    @functools.cached_property
     def area(self) -> float:
         """[m^2] the mesh's surface area; computed on first use (only ``Penetration.point_area`` needs it), since
         its (F, 3, 3) triangle array is the size of the mesh."""

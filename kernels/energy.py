@@ -10,7 +10,9 @@ The fused value-and-gradient versions of the penetration kernels, whose adjoints
 
 Terms (one value per grasp, shape (n_grasp,)):
     E_fc      ||sum_i n_i||^2 + ||s sum_i x_i x n_i||^2 (s = 1 / the torque length) over the n sampled contacts
-              (unit normal forces, or the magnitudes of ForceClosure.force_ratio) [1]
+              (unit normal forces, or the magnitudes of ForceClosure.force_ratio) [1]; with ForceClosure.friction
+              instead sum_d |sum_i f_i + load d|^2 + |s sum_i (x_i - c) x f_i|^2 over the 6 gravity directions d,
+              f_i the friction-cone forces that resist each best [1]
     E_dis     sum_i |d(x_i)|, contact distances to the object surface [m]
     E_pen     sum over object surface points of their depth inside hand primitives (times a point weight), plus
               the depth of hand spheres inside the object (catches a palm buried deeper than any surface point) [m]
@@ -111,6 +113,53 @@ def weighted_wrench_sums(
     n = contact_normal_in[g, i]
     wp.atomic_add(force_sum_out, g, w * n)
     wp.atomic_add(torque_sum_out, g, w * wp.cross(contact_pos_in[g, i], n))
+
+
+@wp.func
+def load_direction(j: int, load: float) -> wp.vec3:
+    """The j-th of the 6 gravity loads (+x, -x, +y, -y, +z, -z), of magnitude ``load``."""
+    sign = 1.0 - 2.0 * float(j % 2)
+    axis = j // 2
+    return wp.vec3(sign * load * float(axis == 0), sign * load * float(axis == 1), sign * load * float(axis == 2))
+
+
+@wp.kernel
+def resisting_wrench_sums(
+    # Model:
+    torque_scale: float,  # [1/m] 1 / the torque's reference length
+    center_of_mass: wp.vec3,  # [m] object frame
+    # Inputs:
+    push_in: wp.array3d[float],  # (n_grasp, 6, n_contact) [1] pushes along -n (held fixed: not differentiated)
+    tangent_in: wp.array3d[wp.vec3],  # (n_grasp, 6, n_contact) [1] friction forces (held fixed)
+    contact_pos_in: wp.array2d[wp.vec3],  # (n_grasp, n_contact) [m]
+    contact_normal_in: wp.array2d[wp.vec3],  # (n_grasp, n_contact) unit normals
+    # Outputs:
+    force_sum_out: wp.array2d[wp.vec3],  # (n_grasp, 6) [1] sum_i f_i per load direction, accumulated
+    torque_sum_out: wp.array2d[wp.vec3],  # (n_grasp, 6) [1] s sum_i (x_i - c) x f_i, accumulated
+):
+    g, j, i = wp.tid()
+    n = contact_normal_in[g, i]
+    t = tangent_in[g, j, i]
+    # t - (t . n) n equals t here (it is tangent), but its derivative turns the friction force with the normal:
+    # the held forces then stay in their cones to first order, which makes the envelope gradient exact
+    f = t - wp.dot(t, n) * n - push_in[g, j, i] * n
+    wp.atomic_add(force_sum_out, g, j, f)
+    wp.atomic_add(torque_sum_out, g, j, wp.cross(torque_scale * (contact_pos_in[g, i] - center_of_mass), f))
+
+
+@wp.kernel
+def gravity_residual(
+    # Model:
+    load: float,  # [1] magnitude of each load direction's force
+    # Inputs:
+    force_sum_in: wp.array2d[wp.vec3],  # (n_grasp, 6) [1]
+    torque_sum_in: wp.array2d[wp.vec3],  # (n_grasp, 6) [1]
+    # Outputs:
+    e_fc_out: wp.array[float],  # (n_grasp,) [1], accumulated
+):
+    g, j = wp.tid()
+    w = load_direction(j, load)
+    wp.atomic_add(e_fc_out, g, wp.length_sq(force_sum_in[g, j] + w) + wp.length_sq(torque_sum_in[g, j]))
 
 
 @wp.kernel

@@ -80,6 +80,28 @@ def add_penetration_options(parser: argparse.ArgumentParser) -> None:
                              "surface samples (FilterConfig / ValidationConfig.hand_surface_samples)")
 
 
+def add_force_closure_options(parser: argparse.ArgumentParser) -> None:
+    """The benchmark scripts' flags for E_fc's gravity-load form (``ForceClosure.friction``), one definition for
+    all of them: ``--fc-friction MU``, ``--fc-load L``, and ``--fc-weight W`` / ``--fc-filter-max X`` for the
+    term's weight and filter threshold; :func:`force_closure_fields` turns them into ForceClosure fields."""
+    parser.add_argument("--fc-friction", type=non_negative_float, default=None, metavar="MU",
+                        help="E_fc as how well friction-cone forces (coefficient MU) hold the six gravity loads "
+                             "(ForceClosure.friction; default: off, the reference's cancelling normals)")
+    parser.add_argument("--fc-load", type=positive_float, default=None, metavar="L",
+                        help="the gravity-load form's load per contact's largest push (ForceClosure.load)")
+    parser.add_argument("--fc-weight", type=non_negative_float, default=None, metavar="W",
+                        help="E_fc's weight in the energy (ForceClosure.weight; default 1)")
+    parser.add_argument("--fc-filter-max", type=non_negative_float, default=None, metavar="X",
+                        help="E_fc's filter threshold (ForceClosure.filter_max; default 0.2)")
+
+
+def force_closure_fields(args: argparse.Namespace) -> dict:
+    """The ForceClosure fields set by :func:`add_force_closure_options`' flags (the unset ones left out)."""
+    fields = {"friction": args.fc_friction, "load": args.fc_load, "weight": args.fc_weight,
+              "filter_max": args.fc_filter_max}
+    return {k: v for k, v in fields.items() if v is not None}
+
+
 def positive_int_list(text: str) -> tuple[int, ...]:
     """A comma-separated list of positive integers ("8,16,32")."""
     parts = [t.strip() for t in text.split(",")]
