@@ -40,7 +40,8 @@ case ${1:-} in
     # the others from running
     timeout "${TEST_LIMIT:-150}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
       tests/test_energy.py tests/test_energy_terms.py tests/test_annealing.py tests/test_initialization.py \
-      tests/test_synthesis.py tests/test_contact_snap.py tests/test_surface_penetration.py -k cuda \
+      tests/test_synthesis.py tests/test_contact_snap.py tests/test_surface_penetration.py \
+      tests/test_gravity_force_closure.py -k cuda \
       > "$OUT/cuda_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
     wait
