@@ -89,14 +89,20 @@ def test_gravity_form_gradient_matches_central_differences(shadow, device):
     solved again at every perturbed pose (iterations enough to converge), at a pose where E_fc > 0."""
     from dgn_warp.grasp_energy import GraspEnergy
     from dgn_warp.hand_arrays import HandArrays
-    from tests.test_energy import _poses
+    from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
+    from dgn_warp.pose import JOINTS_START
+    from dgn_warp.random_streams import GraspKeys
 
     mesh = trimesh.creation.box((0.08, 0.06, 0.1))
     pts = trimesh.sample.sample_surface(mesh, 400, seed=0)[0]
     obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
     term = ForceClosure(friction=MU, load=LOAD, load_iterations=4000)
     E = GraspEnergy(HandArrays.upload(shadow, device), obj, 2, 4, (term,))
-    p0 = _poses(shadow, mesh, 2, 0.45)
+    anchors = PalmAnchors.build(mesh, 2, seed=3, config=InitConfig(hull_inflation=0.0))
+    p0 = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(2))).astype(np.float64)
+    p0[:, :3] *= 0.45  # toward the object, as tests/test_energy.py's poses
+    p0[:, JOINTS_START:] += np.random.default_rng(0).normal(size=(2, shadow.num_joints)) * 0.4
+    p0 = p0.astype(np.float32)
     contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
     pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
     tape = wp.Tape()
