@@ -64,16 +64,19 @@ class ForceClosure(EnergyTerm):
     weighs the same on every object size; False: r = 1 m, as the reference (which sums x_i x n_i in metres and so,
     on a 10 cm object, weighs torques ~100x less than forces).
 
-    ``friction``: None keeps the cancelling of normals above. A Coulomb coefficient mu instead scores how well the
-    contacts hold the object against the validator's test: for each of the 6 gravity directions d (+-x, +-y, +-z of
-    the object frame) a load ``load`` d acts at the object's centre of mass c, and the contacts push with forces
-    f_i in their friction cones, pushes capped at 1 (``kernels.contact_forces.gravity_resisting_forces``, a
-    projected-gradient solve per evaluation). E_fc = sum_d min_f |sum_i f_i + load d|^2 + |s sum_i (x_i - c) x
-    f_i|^2: 0 when every direction is held, up to 6 load^2 when none is. Unlike cancelling normals it sees where
-    the centre of mass lies (a pinch off it cannot stop the object turning) and that friction lets contacts
-    oppose at an angle. The gradient holds each contact's push and friction force fixed, its direction turning
-    with the normal. Here s is always 1 / the object's radius (``torque_radius`` is for the cancelling form): a
-    load's torque about c matters as much as its force on every object size."""
+    ``friction``: a Coulomb coefficient mu adds to the value above how well the contacts hold the object in the
+    validator's test: for each of the 6 gravity directions d (+-x, +-y, +-z of the object frame) a load ``load`` d
+    acts at the object's centre of mass c, and the contacts push with forces f_i in their friction cones, pushes
+    capped at 1 (``kernels.contact_forces.gravity_resisting_forces``, a projected-gradient solve per evaluation):
+    sum_d min_f |sum_i f_i + load d|^2 + |s sum_i (x_i - c) x f_i|^2, 0 when every direction is held, up to
+    6 load^2 when none is. It sees where the centre of mass lies (a pinch beside it cannot stop the object
+    turning) and that friction lets contacts oppose at an angle. It is added to the cancelling of normals, not
+    put in its place: the validator closes the hand by pressing every touching link about equally far in, and
+    only contacts whose normals cancel are in balance under equal pushes (on its own, the gravity form kept
+    bottle grasps that 8 % of held, against 61 %: benchmarks/RESULTS.md). The gradient holds each contact's push
+    and friction force fixed, its direction turning with the normal. Here s is always 1 / the object's radius
+    (``torque_radius`` is for the cancelling part): a load's torque about c matters as much as its force on
+    every object size."""
 
     name: ClassVar[str] = "E_fc"
     unit: ClassVar[str] = "1"
@@ -93,8 +96,6 @@ class ForceClosure(EnergyTerm):
             raise ValueError(f"ForceClosure.force_iterations must be >= 1, got {self.force_iterations}")
         if self.friction is not None and not (self.friction >= 0.0):
             raise ValueError(f"ForceClosure.friction must be >= 0 or None, got {self.friction}")
-        if self.friction is not None and self.force_ratio is not None:
-            raise ValueError("ForceClosure: friction and force_ratio are two forms of E_fc; set one")
         if not self.load_iterations >= 1:
             raise ValueError(f"ForceClosure.load_iterations must be >= 1, got {self.load_iterations}")
         if not (self.load > 0.0):
@@ -104,15 +105,16 @@ class ForceClosure(EnergyTerm):
         import warp as wp
 
         n, c, dev = energy.n_grasp, energy.n_contact, energy.device
+        gravity = {}
         if self.friction is not None:
-            return {"push": wp.zeros((n, 6, c), dtype=float, device=dev),  # [1] per load direction
-                    "tangent": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1]
-                    "lookahead": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1] the solve's scratch
-                    "load_force": wp.zeros((n, 6), dtype=wp.vec3, device=dev, requires_grad=True),
-                    "load_torque": wp.zeros((n, 6), dtype=wp.vec3, device=dev, requires_grad=True)}
+            gravity = {"push": wp.zeros((n, 6, c), dtype=float, device=dev),  # [1] per load direction
+                       "tangent": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1]
+                       "lookahead": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1] the solve's scratch
+                       "load_force": wp.zeros((n, 6), dtype=wp.vec3, device=dev, requires_grad=True),
+                       "load_torque": wp.zeros((n, 6), dtype=wp.vec3, device=dev, requires_grad=True)}
         if self.force_ratio is None:
-            return {}
-        return {"magnitude": wp.zeros((n, c), dtype=float, device=dev),  # [1] best force magnitudes
+            return gravity
+        return {**gravity, "magnitude": wp.zeros((n, c), dtype=float, device=dev),  # [1] best force magnitudes
                 "force_sum": wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=True),  # sum w_i n_i
                 "torque_sum": wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=True)}  # [m] sum w_i x_i x n_i
 
@@ -124,9 +126,6 @@ class ForceClosure(EnergyTerm):
 
         e, dev = energy, energy.device
         torque_scale = 1.0 / e.obj.radius if self.torque_radius else 1.0
-        if self.friction is not None:
-            self._launch_gravity(e, value, buffers, 1.0 / e.obj.radius)
-            return
         force_sum, torque_sum = e.force_sum, e.torque_sum
         if self.force_ratio is not None:
             magnitude, force_sum, torque_sum = buffers["magnitude"], buffers["force_sum"], buffers["torque_sum"]
@@ -139,6 +138,8 @@ class ForceClosure(EnergyTerm):
                       inputs=[magnitude, e.contact_pos, e.contact_normal], outputs=[force_sum, torque_sum])
         wp.launch(energy_kernels.force_closure, dim=e.n_grasp, device=dev,
                   inputs=[torque_scale, force_sum, torque_sum], outputs=[value])
+        if self.friction is not None:
+            self._launch_gravity(e, value, buffers, 1.0 / e.obj.radius)
 
     def _launch_gravity(self, e, value, buffers, torque_scale) -> None:
         import warp as wp

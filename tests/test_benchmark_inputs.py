@@ -20,7 +20,7 @@ CASES = [
     ("synthesis_quality.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),
     ("hands.py", ["--fc-friction", "-0.5"], "--fc-friction"),
     ("synthesis_quality.py", ["--fc-load", "0"], "--fc-load"),
-    ("synthesis_quality.py", ["--fc-friction", "0.5", "--fc-force-ratio", "3"], "force_ratio"),
+    ("synthesis_quality.py", ["--fc-friction", "0.5", "--fc-force-ratio", "0.5"], "force_ratio"),
     ("hands.py", ["--fc-weight", "x"], "--fc-weight"),
     ("end_to_end.py", ["--device", "tpu"], "--device"),
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),

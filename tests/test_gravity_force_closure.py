@@ -1,4 +1,4 @@
-"""``ForceClosure(friction=...)``: E_fc as how well friction-cone contact forces hold the six gravity loads.
+"""``ForceClosure(friction=...)``: E_fc plus how well friction-cone contact forces hold the six gravity loads.
 
 The inner solve against scipy's SLSQP and against grasps whose answer is known by hand; the term's tape gradient
 (forces held fixed, the envelope theorem) against central differences of the re-solved energy; the object's
@@ -85,8 +85,9 @@ def test_a_pinch_holds_every_load_through_the_centre_of_mass_and_not_beside_it(d
 
 
 def test_gravity_form_gradient_matches_central_differences(shadow, device):
-    """d E_fc / d pose from the tape, the forces held fixed, equals central differences of E_fc with the forces
-    solved again at every perturbed pose (iterations enough to converge), at a pose where E_fc > 0."""
+    """d E_fc / d pose of the gravity part (E_fc with friction minus E_fc without: the cancelling part has its own
+    check in tests/test_energy.py) from the tape, the forces held fixed, equals central differences with the
+    forces solved again at every perturbed pose (iterations enough to converge), at a pose where it is > 0."""
     from dgn_warp.grasp_energy import GraspEnergy
     from dgn_warp.hand_arrays import HandArrays
     from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
@@ -96,31 +97,39 @@ def test_gravity_form_gradient_matches_central_differences(shadow, device):
     mesh = trimesh.creation.box((0.08, 0.06, 0.1))
     pts = trimesh.sample.sample_surface(mesh, 400, seed=0)[0]
     obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
-    term = ForceClosure(friction=MU, load=LOAD, load_iterations=4000)
-    E = GraspEnergy(HandArrays.upload(shadow, device), obj, 2, 4, (term,))
+    hand = HandArrays.upload(shadow, device)
+    energies = [GraspEnergy(hand, obj, 2, 4, (term,))
+                for term in (ForceClosure(friction=MU, load=LOAD, load_iterations=4000), ForceClosure())]
     anchors = PalmAnchors.build(mesh, 2, seed=3, config=InitConfig(hull_inflation=0.0))
     p0 = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(2))).astype(np.float64)
     p0[:, :3] *= 0.45  # toward the object, as tests/test_energy.py's poses
     p0[:, JOINTS_START:] += np.random.default_rng(0).normal(size=(2, shadow.num_joints)) * 0.4
     p0 = p0.astype(np.float32)
     contacts = wp.array(np.array([[3, 40, 77, 130], [10, 55, 91, 139]], dtype=np.int32), dtype=int, device=device)
-    pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
-    tape = wp.Tape()
-    with tape:
-        E.forward(pose, contacts, tape)
-    value = E.values["E_fc"].numpy().copy()
-    assert value[1] > 1e-3, "E_fc is 0 at the test pose: the check would be vacuous"
-    tape.backward(grads={E.values["E_fc"]: wp.array([0.0, 1.0], dtype=float, device=device)})
-    ad = pose.grad.numpy()[1].astype(np.float64)
+
+    def value(E, p):
+        E.forward(wp.array(p, dtype=float, device=device), contacts)
+        return float(E.values["E_fc"].numpy()[1])
+
+    def tape_gradient(E):
+        pose = wp.array(p0, dtype=float, device=device, requires_grad=True)
+        tape = wp.Tape()
+        with tape:
+            E.forward(pose, contacts, tape)
+        tape.backward(grads={E.values["E_fc"]: wp.array([0.0, 1.0], dtype=float, device=device)})
+        return pose.grad.numpy()[1].astype(np.float64)
+
+    gravity = value(energies[0], p0) - value(energies[1], p0)
+    assert gravity > 1e-3, "the gravity part is 0 at the test pose: the check would be vacuous"
+    ad = tape_gradient(energies[0]) - tape_gradient(energies[1])
     eps, fd = 1e-3, np.zeros(p0.shape[1])
     for d in range(p0.shape[1]):
-        vals = []
+        diff = []
         for sign in (1.0, -1.0):
             q = p0.copy()
             q[1, d] += sign * eps
-            E.forward(wp.array(q, dtype=float, device=device), contacts)
-            vals.append(float(E.values["E_fc"].numpy()[1]))
-        fd[d] = (vals[0] - vals[1]) / (2 * eps)
+            diff.append(value(energies[0], q) - value(energies[1], q))
+        fd[d] = (diff[0] - diff[1]) / (2 * eps)
     assert np.abs(fd).max() > 1e-2
     np.testing.assert_allclose(ad, fd, atol=2e-3 * max(1.0, np.abs(fd).max()), rtol=3e-2)
 
@@ -135,7 +144,6 @@ def test_center_of_mass_matches_trimesh():
 
 
 @pytest.mark.parametrize("kwargs, message", [({"friction": -0.1}, "friction"), ({"load": 0.0}, "load"),
-                                             ({"friction": 0.5, "force_ratio": 2.0}, "set one"),
                                              ({"load_iterations": 0}, "load_iterations")])
 def test_gravity_form_rejects_bad_settings(kwargs, message):
     with pytest.raises(ValueError, match=message):
