@@ -73,7 +73,7 @@ class ForceClosure(EnergyTerm):
     turning) and that friction lets contacts oppose at an angle. It is added to the cancelling of normals, not
     put in its place: the validator closes the hand by pressing every touching link about equally far in, and
     only contacts whose normals cancel are in balance under equal pushes (on its own, the gravity form kept
-    bottle grasps that 8 % of held, against 61 %: benchmarks/RESULTS.md). The gradient holds each contact's push
+    bottle grasps of which 8 % held, against 61 %: benchmarks/RESULTS.md). The gradient holds each contact's push
     and friction force fixed, its direction turning with the normal. Here s is always 1 / the object's radius
     (``torque_radius`` is for the cancelling part): a load's torque about c matters as much as its force on
     every object size."""

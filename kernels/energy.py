@@ -11,7 +11,7 @@ The fused value-and-gradient versions of the penetration kernels, whose adjoints
 Terms (one value per grasp, shape (n_grasp,)):
     E_fc      ||sum_i n_i||^2 + ||s sum_i x_i x n_i||^2 (s = 1 / the torque length) over the n sampled contacts
               (unit normal forces, or the magnitudes of ForceClosure.force_ratio) [1]; with ForceClosure.friction
-              instead sum_d |sum_i f_i + load d|^2 + |s sum_i (x_i - c) x f_i|^2 over the 6 gravity directions d,
+              plus sum_d |sum_i f_i + load d|^2 + |s sum_i (x_i - c) x f_i|^2 over the 6 gravity directions d,
               f_i the friction-cone forces that resist each best [1]
     E_dis     sum_i |d(x_i)|, contact distances to the object surface [m]
     E_pen     sum over object surface points of their depth inside hand primitives (times a point weight), plus
