@@ -85,7 +85,7 @@ class ForceClosure(EnergyTerm):
     torque_radius: bool = False
     force_ratio: float | None = None
     force_iterations: int = 32  # projected-gradient steps of the force magnitudes (with force_ratio)
-    friction: float | None = None  # [1] Coulomb coefficient of the gravity-load form (None: cancelling normals)
+    friction: float | None = None  # [1] Coulomb coefficient of the added gravity-load part (None: not added)
     load: float = 0.5  # [1] the gravity load of the friction form, in units of one contact's largest push
     load_iterations: int = 64  # accelerated projected-gradient steps of the friction form's forces
 
