@@ -11,8 +11,10 @@ One row per (hand, object): the share of grasps passing the filter ("filter %");
 validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
 penetration <= 1 mm) and the same count over every grasp ("strict % all", the dataset's yield); the mean E_fc and
 the deepest penetration [mm] (Newton validation's measurement) over the kept grasps; synthesis and validation
-wall time [s]. ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``; default 0.1, the
-size the bar of issue 10 is measured at), one row each. Validation runs on the filter-passing grasps only, as the
+wall time [s]. ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``), one row each; by
+default each hand runs at its own ``HandModel.object_scale`` (0.1 m, DexGraspNet's middle scale, for the hands of
+the ShadowHand's reach and larger; 0.07 m for ability, schunk_svh, inspire and inspire_left), as ``dgn-warp synth``
+does. ``--scales 0.1`` runs every hand at the ShadowHand's size. Validation runs on the filter-passing grasps only, as the
 pipeline does. The kernels are compiled and warmed up before the first row, so rows time warm runs. Hands whose
 optional package is missing are listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)``
 and ``--surface-gate`` sets ``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by
@@ -51,7 +53,8 @@ def main() -> None:
     ap.add_argument("--num", type=positive_int, default=64)
     ap.add_argument("--steps", type=positive_int, default=6000)
     ap.add_argument("--seed", type=seed_arg, default=0)
-    ap.add_argument("--scales", type=_radii, default=(0.1,), help="comma-separated object radii [m] (default: 0.1)")
+    ap.add_argument("--scales", type=_radii, default=None,
+                    help="comma-separated object radii [m] (default: each hand's own object_scale)")
     add_penetration_options(ap)
     add_force_closure_options(ap)
     a = ap.parse_args()
@@ -80,7 +83,10 @@ def main() -> None:
         print(f"error: {e}", file=sys.stderr)  # one line, exit status 2 as for a usage error
         sys.exit(2)
     # the objects first: a bad --objects is one line and exit 2 (run_script), before any compile or compute
-    objects = {(o, s): load_object(o, scale=s) for o in a.objects.split(",") for s in a.scales}
+    from dgn_warp.hands.model import DEFAULT_OBJECT_SCALE
+
+    object_names = a.objects.split(",")
+    objects = {(o, s): load_object(o, scale=s) for o in object_names for s in a.scales or (DEFAULT_OBJECT_SCALE,)}
     init_warp()  # holds back Warp's "no CUDA driver" warning on CPU-only machines
     device = wp.get_device(a.device)
     compile_kernels(device)
@@ -96,7 +102,10 @@ def main() -> None:
         except InputError as e:
             print(f"{name:>13} skipped: {e.reason}", flush=True)
             continue
-        for (oname, scale), obj in objects.items():
+        for oname, scale in [(o, s) for o in object_names for s in a.scales or (hand.object_scale,)]:
+            if (oname, scale) not in objects:
+                objects[(oname, scale)] = load_object(oname, scale=scale)
+            obj = objects[(oname, scale)]
             if not warmed:  # compile the validation path too, outside the timed rows
                 w = synthesize(hand, obj, SynthesisConfig(num_grasps=2, annealing=AnnealingConfig(steps=4)),
                                device=device, progress=False).grasps

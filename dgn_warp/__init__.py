@@ -56,6 +56,7 @@ _EXPORTS = {
     "validate_grasps": "dgn_warp.pipeline.validator",
     "DatasetConfig": "dgn_warp.dataset.config",
     "RunnerConfig": "dgn_warp.dataset.config",
+    "scales_for_hand": "dgn_warp.dataset.config",
     "build_dataset": "dgn_warp.dataset.build",
     "evaluate_dataset": "dgn_warp.dataset.export",
     "export_dexgraspnet": "dgn_warp.dataset.export",

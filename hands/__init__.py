@@ -18,7 +18,7 @@ import numpy as np
 
 from dgn_warp.errors import InputError
 
-from .model import GeomType, HandModel, VisualMesh
+from .model import DEFAULT_OBJECT_SCALE, GeomType, HandModel, VisualMesh
 from .spec import check_spec
 from .spec_kinematics import read_spec_kinematics, resolve_path
 
@@ -129,4 +129,5 @@ def load_hand(name_or_path: str = "shadow", *, visuals: bool = True) -> HandMode
         visuals=_load_visuals(kin, path) if visuals else (),
         source=resolve_path(spec, (spec.get("urdf") or spec["mjcf"])["file"], path),
         couplings=kin["couplings"] if spec.get("use_tendon_couplings", True) else (),
+        object_scale=float(spec.get("object_scale", DEFAULT_OBJECT_SCALE)),
     )

@@ -44,7 +44,14 @@ _ALLEGRO = OnboardConfig(pose_overrides=(("joint_12.0", 1.1), ("joint_13.0", 0.2
 # robosuite (MIT) ships the Inspire hands' MJCF, but its pinned dependency mink==0.0.5 needs numpy<2 (dgn-warp
 # needs numpy>=2.1), so it cannot be an extra: it is installed without its dependencies, and only its files are read.
 _ROBOSUITE_INSTALL = "pip install --no-deps 'robosuite>=1.5,<2'"
-_INSPIRE = OnboardConfig()
+
+# The four hands whose thumb opposes the fingers across less than the ShadowHand's (a 10.7 cm mug body is at the
+# edge of their reach) default to objects of 0.07 m radius: there every one of them holds >= 50 % of its kept
+# grasps on the mug and the bottle, against 0-43 % at 0.1 m (benchmarks/RESULTS.md, "The four short hands on
+# smaller objects" and "Every built-in hand at its own object size").
+SHORT_HAND_OBJECT_SCALE = 0.07
+_SHORT = OnboardConfig(object_scale=SHORT_HAND_OBJECT_SCALE)
+_INSPIRE = _SHORT
 
 BUILTIN: dict[str, BuiltinHand] = {
     "allegro": BuiltinHand(
@@ -69,7 +76,8 @@ BUILTIN: dict[str, BuiltinHand] = {
         distribution="robosuite-models", extra="ability", license="MIT",
         file="robosuite_models/assets/grippers/ability_right_hand.xml",
         description="PSYONIC Ability Hand, right, as robosuite-models ships it (MJCF): 10 hinge joints; its box and "
-                    "sphere collision geoms are kept, and links whose collision is a mesh get a fitted primitive."),
+                    "sphere collision geoms are kept, and links whose collision is a mesh get a fitted primitive.",
+        config=_SHORT),
     "schunk_svh": BuiltinHand(
         distribution="robosuite-models", extra="schunk_svh", license="MIT",
         file="robosuite_models/assets/grippers/schunk_svh_right_hand.xml",
@@ -77,7 +85,8 @@ BUILTIN: dict[str, BuiltinHand] = {
                     "each driven on its own there (the real hand couples them to 9 motors; the file has no equality "
                     "constraints or tendons, so the spec has no couplings); its box and sphere collision geoms are "
                     "kept, and links whose collision is a mesh get a fitted primitive; the mount bodies are merged "
-                    "into the root."),
+                    "into the root.",
+        config=_SHORT),
     "inspire": BuiltinHand(
         distribution="robosuite", extra=None, install=_ROBOSUITE_INSTALL, license="MIT",
         file="robosuite/models/assets/grippers/inspire_right_hand.xml",
@@ -140,6 +149,15 @@ def extra_status(name: str) -> tuple[str | None, bool]:
 
     need = spec.get("install") or (f"dgn-warp[{spec['extra']}]" if spec.get("extra") else None)
     return need, missing_extra(spec) is None
+
+
+def stated_object_scale(name: str) -> float:
+    """[m] the object radius built-in hand ``name``'s spec is sized for (``HandModel.object_scale``), read from the
+    JSON alone: its package need not be installed."""
+    from .model import DEFAULT_OBJECT_SCALE
+
+    with open(os.path.join(_HERE, name, "hand.json")) as f:
+        return float(json.load(f).get("object_scale", DEFAULT_OBJECT_SCALE))
 
 
 def main(argv=None) -> int:

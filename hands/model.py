@@ -18,6 +18,10 @@ import enum
 
 import numpy as np
 
+# [m] the object radius a hand spec without ``object_scale`` is sized for: DexGraspNet's middle scale, chosen for the
+# ShadowHand (its scales are 0.06-0.15 m)
+DEFAULT_OBJECT_SCALE = 0.1
+
 
 class GeomType(enum.IntEnum):
     """Collision primitive types, of host code and kernels alike (Warp compiles a member in a kernel to its value)."""
@@ -86,6 +90,10 @@ class HandModel:
     source: str = ""  # where the kinematics came from (file path or package resource)
     # (follower joint, leader joint, ratio, tolerance [rad]): |q_f - ratio * q_l| <= tolerance (tendon couplings)
     couplings: tuple[tuple[int, int, float, float], ...] = ()
+    # [m] the object radius this hand's defaults are sized for: ``dgn-warp synth --scale``, the middle of
+    # ``dgn-warp dataset --scales`` and ``benchmarks/hands.py``. DexGraspNet's 0.1 m suits the ShadowHand; smaller
+    # hands oppose their thumb across less (the spec's ``object_scale``)
+    object_scale: float = DEFAULT_OBJECT_SCALE
 
     def __post_init__(self):
         _freeze_arrays(self)

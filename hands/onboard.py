@@ -47,7 +47,7 @@ from dgn_warp.errors import InputError
 from dgn_warp.field_ranges import FRACTION, NON_NEGATIVE_INT, POSITIVE_INT, Range, check_fields, checked
 
 from .kinematics import link_transforms, matrix_to_quat, quat_to_matrix
-from .model import GeomType
+from .model import DEFAULT_OBJECT_SCALE, GeomType
 from .spec_kinematics import add_fitted_collision, read_spec_kinematics
 
 
@@ -94,6 +94,8 @@ class OnboardConfig:
     seed: int = checked(0, NON_NEGATIVE_INT)
     # [rad] (joint, angle) pairs that replace the rule's canonical angle (e.g. to oppose a thumb)
     pose_overrides: tuple[tuple[str, float], ...] = ()
+    # [m] the object radius the hand's defaults are sized for (the spec's object_scale; see HandModel.object_scale)
+    object_scale: float = checked(DEFAULT_OBJECT_SCALE, Range(low=0, high=1, low_open=True))
 
     def __post_init__(self):
         # checked here, not only in the CLI, so that a library caller gets the same one-line error
@@ -430,6 +432,7 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
     spec["canonical_pose"] = {j: round(float(v), 6) for j, v in zip(kin["joint_names"], canon)}
     spec["palm_normal"] = _rnd(normal)
     spec["palm_center"] = _rnd(centre)
+    spec["object_scale"] = config.object_scale
     spec["generator"] = {
         "num_contacts": config.num_contacts, "seed": config.seed, "grasp_center_offset": config.grasp_center_offset,
         "facing_cos": config.facing_cos, "sphere_pair_margin": config.sphere_pair_margin,
@@ -453,6 +456,9 @@ def onboard(path: str, *, name: str, spec_path: str, config: OnboardConfig = Onb
                               + ("; pose_overrides set " + ", ".join(j for j, _ in config.pose_overrides)
                                  if config.pose_overrides else ""),
             "palm_normal": how,
+            "object_scale": "the object radius [m] synth, dataset and benchmarks/hands.py default to for this hand"
+                            + (": DexGraspNet's middle scale, sized for the ShadowHand; set it to suit the hand"
+                               if config.object_scale == DEFAULT_OBJECT_SCALE else ": set by the onboarding config"),
             "couplings": [f"{kin['joint_names'][f]} = {r:g} * {kin['joint_names'][l]} (+-{t:g} rad)"
                           for f, l, r, t in kin["couplings"]],
             "contact_links": "every link with collision geometry except knuckles (links turned by an abduction "

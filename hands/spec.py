@@ -75,6 +75,8 @@ def check_spec(spec, path: str) -> None:
         raise InputError(path, f"a hand spec must be a JSON object, got a JSON {type(spec).__name__}")
     c.string(spec, "name", "name", required=False)
     c.string(spec, "package", "package", required=False)
+    if "object_scale" in spec and not (_is_number(spec["object_scale"]) and 0 < spec["object_scale"] <= 1):
+        c.fail("object_scale", f"must be an object radius in (0, 1] m, got {_describe(spec['object_scale'])}")
     if "use_tendon_couplings" in spec and not isinstance(spec["use_tendon_couplings"], bool):
         c.fail("use_tendon_couplings", f"must be true or false, got {_describe(spec['use_tendon_couplings'])}")
 

@@ -67,6 +67,8 @@ def corpus(tmp_path_factory):
     spec("bad_radius.json", lambda s: s["generated"]["sphere_radii"].__setitem__(0, -1.0))
     spec("bad_pair.json", lambda s: s["generated"]["sphere_pairs"].__setitem__(0, [0, 10**6]))
     spec("bad_angle_unit.json", lambda s: s["mjcf"].update(angle="gradian"))
+    spec("zero_object_scale.json", lambda s: s.update(object_scale=0))
+    spec("text_object_scale.json", lambda s: s.update(object_scale="large"))
 
     (d / "junk.usda").write_text("this is not USD")
     (d / "bare.usda").write_text("#usda 1.0\n")
@@ -186,6 +188,8 @@ def _cases(f, ro):
         "synth-spec-negative-radius": s("--hand", d / "bad_radius.json", needle="generated.sphere_radii"),
         "synth-spec-pair-out-of-range": s("--hand", d / "bad_pair.json", needle="generated.sphere_pairs[0]"),
         "synth-spec-angle-unit": s("--hand", d / "bad_angle_unit.json", needle="mjcf.angle"),
+        "synth-spec-zero-object-scale": s("--hand", d / "zero_object_scale.json", needle="'object_scale' must be"),
+        "synth-spec-text-object-scale": s("--hand", d / "text_object_scale.json", needle="'object_scale' must be"),
         # synth: numbers (refused by the argument parser, before anything is loaded: the object does not exist)
         "synth-negative-seed": s("--seed", "-1", "--object", d / "nope.obj", needle="--seed"),
         "synth-text-seed": s("--seed", "abc", needle="--seed"),

@@ -296,8 +296,20 @@ def test_fit_split_settings_are_passed_and_recorded(tmp_path):
     assert cfg["max_fit_parts"] == 3 and cfg["fit_overlap_tolerance"] == 0.001
 
 
+def test_object_scale_defaults_to_dexgraspnets_and_is_recorded(tmp_path):
+    urdf = _write_box_hand(tmp_path)
+    spec = tmp_path / "b.json"
+    assert main(["hand", "add", str(urdf), "--name", "b", "--out", str(spec)]) == 0
+    data = json.loads(spec.read_text())
+    assert data["object_scale"] == 0.1 and "DexGraspNet" in data["onboarding"]["derived"]["object_scale"]
+    assert main(["hand", "add", str(urdf), "--name", "b", "--out", str(spec), "--object-scale", "0.05"]) == 0
+    data = json.loads(spec.read_text())
+    assert data["object_scale"] == 0.05 and data["onboarding"]["config"]["object_scale"] == 0.05
+    assert load_hand(str(spec)).object_scale == 0.05
+
+
 @pytest.mark.parametrize("case", ["missing", "not_xml", "not_a_hand", "no_joints", "bad_fraction", "bad_out",
-                                  "bad_parts", "bad_tolerance"])
+                                  "bad_parts", "bad_tolerance", "bad_object_scale"])
 def test_hand_add_bad_input_is_one_line(tmp_path, capsys, case):
     f = tmp_path / "h.urdf"
     args = ["hand", "add", str(f), "--name", "h", "--out", str(tmp_path / "h.json")]
@@ -308,7 +320,7 @@ def test_hand_add_bad_input_is_one_line(tmp_path, capsys, case):
     elif case == "no_joints":
         f.write_text('<robot name="r"><link name="a"><collision><geometry><box size="1 1 1"/></geometry>'
                      '</collision></link></robot>')
-    elif case in ("bad_fraction", "bad_out", "bad_parts", "bad_tolerance"):
+    elif case in ("bad_fraction", "bad_out", "bad_parts", "bad_tolerance", "bad_object_scale"):
         _write_box_hand(tmp_path)
         f = tmp_path / "boxhand.urdf"
         args[2] = str(f)
@@ -318,6 +330,8 @@ def test_hand_add_bad_input_is_one_line(tmp_path, capsys, case):
             args += ["--max-fit-parts", "0"]
         elif case == "bad_tolerance":
             args += ["--fit-overlap-tolerance", "-1"]
+        elif case == "bad_object_scale":
+            args += ["--object-scale", "0"]
         else:
             args[-1] = str(tmp_path / "nofolder" / "h.json")
     try:
@@ -329,7 +343,7 @@ def test_hand_add_bad_input_is_one_line(tmp_path, capsys, case):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert {"missing": "not found", "not_xml": "malformed", "not_a_hand": "<svg>", "no_joints": "no revolute",
             "bad_fraction": "--open-fraction", "bad_out": "does not exist", "bad_parts": "--max-fit-parts",
-            "bad_tolerance": "--fit-overlap-tolerance"}[case] in err
+            "bad_tolerance": "--fit-overlap-tolerance", "bad_object_scale": "--object-scale"}[case] in err
     assert not os.path.exists(tmp_path / "h.json")
 
 
@@ -366,8 +380,9 @@ def test_info_lists_every_builtin_hand_with_its_extra(capsys):
     for name, b in BUILTIN.items():
         need, ok = extra_status(name)
         assert need == (b.install or f"dgn-warp[{b.extra}]")
-        assert f"{name} ({'installed' if ok else f'needs {need}'})" in line
-    assert "shadow" in line
+        scale = "0.07" if name in ("ability", "schunk_svh", "inspire", "inspire_left") else "0.1"
+        assert f"{name} ({'installed' if ok else f'needs {need}'}, objects {scale} m)" in line
+    assert "shadow (objects 0.1 m)" in line
 
 
 def test_inspire_without_robosuite_names_the_no_deps_pip_command(tmp_path, capsys):
@@ -469,6 +484,7 @@ def test_hand_add_on_an_mjcf_matches_mujoco(tmp_path):
 @pytest.mark.parametrize("field, value", [
     ("fit_overlap_tolerance", 0.02), ("fit_overlap_tolerance", -1e-4), ("max_fit_parts", 0), ("open_fraction", 1.5),
     ("num_contacts", 2.5), ("facing_cos", 2.0), ("min_sphere_radius", 0.0), ("fit_shape", "box"),
+    ("object_scale", 0.0), ("object_scale", 1.5),
 ])
 def test_onboard_config_rejects_out_of_range_fields(field, value):
     # a library caller gets the same check as the CLI's flags, naming the field

@@ -17,8 +17,10 @@ def add_dataset_parser(sub) -> None:
     d.add_argument("--out", required=True, help="the dataset folder (created; re-running resumes it)")
     from dgn_warp.dataset.config import DEXGRASPNET_SCALES  # standard library only: cheap to import here
 
-    d.add_argument("--scales", default=",".join(f"{s:g}" for s in DEXGRASPNET_SCALES),
-                   help="object scales [m], comma-separated (the default is DexGraspNet's)")
+    d.add_argument("--scales", default=argparse.SUPPRESS,  # absent: sized for the hand (cmd_dataset)
+                   help="object scales [m], comma-separated; none given: DexGraspNet's "
+                        + ",".join(f"{s:g}" for s in DEXGRASPNET_SCALES)
+                        + " resized by the hand's object_scale / 0.1 (unchanged for the ShadowHand)")
     d.add_argument("--grasps", type=positive_int, default=DEFAULT_NUM, help="grasps per (object, scale)")
     d.add_argument("--steps", type=positive_int, default=DEFAULT_STEPS, help="optimizer steps (the paper: 6000)")
     d.add_argument("--seed", type=int, default=0)
@@ -38,11 +40,17 @@ def add_dataset_parser(sub) -> None:
 
 def cmd_dataset(a) -> int:
     from dgn_warp.dataset.build import build_dataset, summary_table
-    from dgn_warp.dataset.config import DatasetConfig, JobStatus, RunnerConfig
+    from dgn_warp.dataset.config import DatasetConfig, JobStatus, RunnerConfig, scales_for_hand
     from dgn_warp.dataset.inputs import auto_workers, parse_scales, parse_workers
     from dgn_warp.dataset.workers import WorkerDied
 
-    config = DatasetConfig(scales=parse_scales(a.scales), grasps=a.grasps, steps=a.steps, seed=a.seed,
+    if getattr(a, "scales", None) is None:  # sized for the hand: a bad --hand is its one-line error here, before any compute
+        from dgn_warp.hands import load_hand
+
+        scales = scales_for_hand(load_hand(a.hand, visuals=False).object_scale)
+    else:
+        scales = parse_scales(a.scales)
+    config = DatasetConfig(scales=scales, grasps=a.grasps, steps=a.steps, seed=a.seed,
                            batch_size=a.batch_size, validate=a.validate, hand=a.hand)
     workers = parse_workers(a.workers)
     if workers is None:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from dgn_warp.cli.common import fmt_table, positive_int, seed_arg
 from dgn_warp.errors import InputError
@@ -33,6 +34,9 @@ def add_hand_parser(sub) -> None:
                         "canonical pose (1: never cut)")
     a.add_argument("--fit-overlap-tolerance", type=float, default=d.fit_overlap_tolerance, metavar="METRES",
                    help="overlap [m] between fitted primitives of non-adjacent links that is left uncut")
+    a.add_argument("--object-scale", type=float, default=d.object_scale, metavar="METRES",
+                   help="the object radius [m] synth, dataset and benchmarks/hands.py default to for this hand "
+                        "(0.1: DexGraspNet's middle scale, sized for the ShadowHand)")
     a.add_argument("--pose", action="append", default=[], metavar="JOINT=RAD",
                    help="set one joint of the canonical pose (repeatable), e.g. to oppose a thumb")
     k = hs.add_parser("check", help="check a hand: FK against MuJoCo/yourdfpy, candidates on the surface, canonical "
@@ -58,6 +62,8 @@ def cmd_hand(a) -> int:
         raise InputError("--open-fraction", f"must lie in [0, 1], got {a.open_fraction}")
     if not a.name or any(c in a.name for c in "/\\"):
         raise InputError("--name", f"'{a.name}' is not a usable hand name")
+    if not (math.isfinite(a.object_scale) and 0 < a.object_scale <= 1):
+        raise InputError("--object-scale", f"must be an object radius in (0, 1] m, got {a.object_scale}")
     if not 0 <= a.fit_overlap_tolerance <= 0.01:
         raise InputError("--fit-overlap-tolerance", f"must lie in [0, 0.01] m, got {a.fit_overlap_tolerance}")
     out = a.out or f"{a.name}.json"
@@ -75,7 +81,7 @@ def cmd_hand(a) -> int:
     config = OnboardConfig(fit_shape=FitShape(a.fit_shape), open_fraction=a.open_fraction,
                            num_contacts=a.num_contacts, palm_contacts=not a.no_palm_contacts, seed=a.seed,
                            max_fit_parts=a.max_fit_parts, fit_overlap_tolerance=a.fit_overlap_tolerance,
-                           pose_overrides=tuple(overrides))
+                           pose_overrides=tuple(overrides), object_scale=a.object_scale)
     spec = onboard(a.file, name=a.name, spec_path=out, config=config)
     write_spec(spec, out)
     g, d = spec["generated"], spec["onboarding"]["derived"]

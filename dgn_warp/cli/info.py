@@ -13,14 +13,16 @@ def cmd_info(a) -> int:
 
     from dgn_warp.devices import init_warp
     from dgn_warp.hands import builtin_hands
-    from dgn_warp.hands.builtin import extra_status
+    from dgn_warp.hands.builtin import extra_status, stated_object_scale
     from dgn_warp.objects import builtin_objects
 
     init_warp()
     hands = []
     for name in builtin_hands():
         need, ok = extra_status(name)
-        hands.append(name if need is None else f"{name} ({'installed' if ok else f'needs {need}'})")
+        notes = [] if need is None else ["installed" if ok else f"needs {need}"]
+        notes.append(f"objects {stated_object_scale(name):g} m")  # the --scale synth defaults to for it
+        hands.append(f"{name} ({', '.join(notes)})")
     print("hands:   " + ", ".join(hands))
     print("objects: " + ", ".join(builtin_objects()))
     print("devices: " + ", ".join(str(d) for d in wp.get_devices()))

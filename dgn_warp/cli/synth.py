@@ -16,8 +16,9 @@ def add_synth_parser(sub) -> None:
     s.add_argument("--object", default=DEFAULT_OBJECT,
                    help="a built-in object name (see `dgn-warp info`) or a mesh file (OBJ, STL, PLY, OFF, GLB) "
                         "(default: %(default)s)")
-    s.add_argument("--scale", type=positive_float, default=0.1,
-                   help="object radius [m] after normalizing to the unit sphere (default: %(default)s)")
+    s.add_argument("--scale", type=positive_float, default=None,
+                   help="object radius [m] after normalizing to the unit sphere (default: the hand's object_scale, "
+                        "0.1 for the ShadowHand)")
     s.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json (default: %(default)s)")
     s.add_argument("--num", type=positive_int, default=DEFAULT_NUM, help="grasps to synthesize (default: %(default)s)")
     s.add_argument("--steps", type=positive_int, default=DEFAULT_STEPS,
@@ -56,7 +57,7 @@ def cmd_synth(a) -> int:
     out = check_out(a.out or default_out(a.object))
     device = resolve_device(a.device)
     hand = load_hand(a.hand)
-    obj = load_object(a.object, scale=a.scale)
+    obj = load_object(a.object, scale=hand.object_scale if a.scale is None else a.scale)
     t_load = time.perf_counter() - t_start
     cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
                           annealing=AnnealingConfig(steps=a.steps))

@@ -13,6 +13,12 @@ import os
 DEXGRASPNET_SCALES = (0.06, 0.08, 0.1, 0.12, 0.15)  # [m] the reference dataset's object scales
 
 
+def scales_for_hand(object_scale: float) -> tuple[float, ...]:
+    """[m] DexGraspNet's scales, chosen for the ShadowHand (middle 0.1 m), resized to a hand whose
+    ``HandModel.object_scale`` is ``object_scale`` [m]: the default of ``dgn-warp dataset --scales``."""
+    return tuple(round(s * object_scale / DEXGRASPNET_SCALES[2], 4) for s in DEXGRASPNET_SCALES)
+
+
 class JobStatus(str, enum.Enum):
     DONE = "done"  # stage written
     FAILED = "failed"  # the input is at fault (a broken mesh): recorded, and not retried
