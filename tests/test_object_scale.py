@@ -64,6 +64,13 @@ def test_synth_defaults_to_the_hands_object_scale(tmp_path):
 
 
 def test_dataset_defaults_to_the_hands_scales(tmp_path, monkeypatch):
+    from dgn_warp.dataset.config import DatasetConfig
+
+    spec = _shadow_spec_with(tmp_path, object_scale=0.07)
+    assert DatasetConfig(hand=str(spec)).object_scales() == scales_for_hand(0.07)
+    assert DatasetConfig(hand=str(spec), scales=(0.05, 0.09)).object_scales() == (0.05, 0.09)
+    assert DatasetConfig().object_scales() == DEXGRASPNET_SCALES  # the ShadowHand: DexGraspNet's own
+
     import dgn_warp.dataset.build as build
 
     seen = {}
@@ -72,18 +79,24 @@ def test_dataset_defaults_to_the_hands_scales(tmp_path, monkeypatch):
         pass
 
     def planned(inputs, config, out, runner):  # stop before any compute: only the settings are under test
-        seen["scales"] = config.scales
+        seen["scales"] = config.object_scales()
         raise Planned
 
     monkeypatch.setattr(build, "build_dataset", planned)
-    spec = _shadow_spec_with(tmp_path, object_scale=0.07)
     for args, want in (([], scales_for_hand(0.07)), (["--scales", "0.05,0.09"], (0.05, 0.09))):
         with pytest.raises(Planned):
             cli_main(["dataset", "box", "--out", str(tmp_path / "d"), "--hand", str(spec), *args])
         assert seen["scales"] == want
-    with pytest.raises(Planned):
-        cli_main(["dataset", "box", "--out", str(tmp_path / "d")])  # the ShadowHand: DexGraspNet's own scales
-    assert seen["scales"] == DEXGRASPNET_SCALES
+
+
+def test_a_dataset_at_the_hands_scales_plans_its_jobs_so(tmp_path):
+    from dgn_warp.dataset.build import prepare
+    from dgn_warp.dataset.config import DatasetConfig, RunnerConfig
+
+    spec = _shadow_spec_with(tmp_path, object_scale=0.05)
+    jobs, out, lock, records = prepare(["box"], DatasetConfig(hand=str(spec)), str(tmp_path / "d"), RunnerConfig())
+    lock.close()
+    assert sorted(j.scale for j in jobs) == list(scales_for_hand(0.05))
 
 
 def test_dataset_with_a_bad_hand_and_no_scales_is_one_line(tmp_path, capsys):

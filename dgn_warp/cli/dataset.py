@@ -40,16 +40,12 @@ def add_dataset_parser(sub) -> None:
 
 def cmd_dataset(a) -> int:
     from dgn_warp.dataset.build import build_dataset, summary_table
-    from dgn_warp.dataset.config import DatasetConfig, JobStatus, RunnerConfig, scales_for_hand
+    from dgn_warp.dataset.config import DatasetConfig, JobStatus, RunnerConfig
     from dgn_warp.dataset.inputs import auto_workers, parse_scales, parse_workers
     from dgn_warp.dataset.workers import WorkerDied
 
-    if getattr(a, "scales", None) is None:  # sized for the hand: a bad --hand is its one-line error here, before any compute
-        from dgn_warp.hands import load_hand
-
-        scales = scales_for_hand(load_hand(a.hand, visuals=False).object_scale)
-    else:
-        scales = parse_scales(a.scales)
+    given = getattr(a, "scales", None)
+    scales = None if given is None else parse_scales(given)  # None: sized for the hand (DatasetConfig.scales)
     config = DatasetConfig(scales=scales, grasps=a.grasps, steps=a.steps, seed=a.seed,
                            batch_size=a.batch_size, validate=a.validate, hand=a.hand)
     workers = parse_workers(a.workers)

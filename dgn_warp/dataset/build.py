@@ -40,9 +40,10 @@ def prepare(inputs, config: DatasetConfig, out: str, runner: RunnerConfig):
     from dgn_warp.devices import resolve_device
 
     meshes = find_meshes(inputs)
-    if not config.scales:
+    scales = config.object_scales()
+    if not scales:
         raise InputError("--scales", "give at least one scale")
-    jobs = plan_jobs(meshes, config.scales)
+    jobs = plan_jobs(meshes, scales)
     resolve_device(runner.device)
     if runner.ray_address is not None:
         import_ray()
@@ -59,7 +60,7 @@ def prepare(inputs, config: DatasetConfig, out: str, runner: RunnerConfig):
 
 
 def build_dataset(inputs, config: DatasetConfig, out: str, runner: RunnerConfig = RunnerConfig()) -> DatasetRun:
-    """Run every job of ``inputs`` x ``config.scales`` not yet finished in ``out``; write the index and the
+    """Run every job of ``inputs`` x ``config.object_scales()`` not yet finished in ``out``; write the index and the
     dataset stage. Raises InputError (before any compute) for bad input."""
     jobs, out, lock, records = prepare(inputs, config, out, runner)
     try:

@@ -29,13 +29,24 @@ class JobStatus(str, enum.Enum):
 class DatasetConfig:
     """What every job computes. Two runs into one folder must agree on all of it (see :meth:`settings`)."""
 
-    scales: tuple[float, ...] = DEXGRASPNET_SCALES  # [m] object radius after normalization
+    # [m] object radius after normalization; None: sized for the hand, scales_for_hand(its object_scale) (for the
+    # ShadowHand DexGraspNet's own)
+    scales: tuple[float, ...] | None = None
     grasps: int = 64  # grasps per (object, scale)
     steps: int = 6000  # optimizer steps (the reference's 6000)
     seed: int = 0
     batch_size: int | None = None  # grasps optimized together; None: all of a job at once. Results do not change.
     validate: bool = False  # simulate the filter-passing grasps in Newton and store the results
     hand: str = "shadow"  # a built-in hand name or a hand spec .json
+
+    def object_scales(self) -> tuple[float, ...]:
+        """[m] the scales the jobs run at: ``scales``, or when None the hand's (loading the hand: a bad ``hand`` is
+        its InputError)."""
+        if self.scales is not None:
+            return tuple(self.scales)
+        from dgn_warp.hands import load_hand
+
+        return scales_for_hand(load_hand(self.hand, visuals=False).object_scale)
 
     def settings(self) -> dict:
         """The settings a job's result depends on, as recorded in its record (the batch size is not one)."""
