@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import os
 import sys
 import time
@@ -102,8 +103,8 @@ def main() -> None:
         except InputError as e:
             print(f"{name:>13} skipped: {e.reason}", flush=True)
             continue
-        for oname, scale in [(o, s) for o in object_names for s in a.scales or (hand.object_scale,)]:
-            if (oname, scale) not in objects:
+        for oname, scale in itertools.product(object_names, a.scales or (hand.object_scale,)):
+            if (oname, scale) not in objects:  # a hand's own size, first needed here
                 objects[(oname, scale)] = load_object(oname, scale=scale)
             obj = objects[(oname, scale)]
             if not warmed:  # compile the validation path too, outside the timed rows

@@ -51,7 +51,6 @@ _ROBOSUITE_INSTALL = "pip install --no-deps 'robosuite>=1.5,<2'"
 # smaller objects" and "Every built-in hand at its own object size").
 SHORT_HAND_OBJECT_SCALE = 0.07
 _SHORT = OnboardConfig(object_scale=SHORT_HAND_OBJECT_SCALE)
-_INSPIRE = _SHORT
 
 BUILTIN: dict[str, BuiltinHand] = {
     "allegro": BuiltinHand(
@@ -96,12 +95,12 @@ BUILTIN: dict[str, BuiltinHand] = {
                     "every collision geom is a mesh, so one primitive is fitted to each. robosuite is read as "
                     "files only, never imported: its dependency mink==0.0.5 needs numpy<2, so it is installed "
                     "with --no-deps.",
-        config=_INSPIRE),
+        config=_SHORT),
     "inspire_left": BuiltinHand(
         distribution="robosuite", extra=None, install=_ROBOSUITE_INSTALL, license="MIT",
         file="robosuite/models/assets/grippers/inspire_left_hand.xml",
         description="Inspire dexterous hand, left: the mirror of 'inspire' from the same package.",
-        config=_INSPIRE),
+        config=_SHORT),
 }
 
 
@@ -142,9 +141,7 @@ def spec_for(name: str) -> dict:
 def extra_status(name: str) -> tuple[str | None, bool]:
     """(what a built-in hand needs installed, or None: ``dgn-warp[EXTRA]`` or, for a package that cannot be an
     extra, its pip command; whether its package is installed)."""
-    path = os.path.join(_HERE, name, "hand.json")
-    with open(path) as f:
-        spec = json.load(f)
+    spec = _stored_spec(name)
     from .spec_kinematics import missing_extra
 
     need = spec.get("install") or (f"dgn-warp[{spec['extra']}]" if spec.get("extra") else None)
@@ -156,8 +153,13 @@ def stated_object_scale(name: str) -> float:
     JSON alone: its package need not be installed."""
     from .model import DEFAULT_OBJECT_SCALE
 
+    return float(_stored_spec(name).get("object_scale", DEFAULT_OBJECT_SCALE))
+
+
+def _stored_spec(name: str) -> dict:
+    """The parsed ``hands/<name>/hand.json`` of a built-in hand, as stored (no package needed)."""
     with open(os.path.join(_HERE, name, "hand.json")) as f:
-        return float(json.load(f).get("object_scale", DEFAULT_OBJECT_SCALE))
+        return json.load(f)
 
 
 def main(argv=None) -> int:

@@ -17,11 +17,14 @@ from dgn_warp.hands.builtin import BUILTIN, SHORT_HAND_OBJECT_SCALE
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _shadow_spec_with(tmp_path, **fields):
-    """A copy of the ShadowHand's spec with ``fields`` changed, beside it the package it reads its MJCF from."""
+def _shadow_spec_with(tmp_path, drop=(), **fields):
+    """A copy of the ShadowHand's spec with ``fields`` changed and ``drop`` removed, reading its MJCF from the
+    package it comes from."""
     spec = json.loads((importlib.resources.files("dgn_warp.hands") / "shadow" / "hand.json").read_text())
     spec["package"] = "gymnasium_robotics"
     spec.update(fields)
+    for key in drop:
+        spec.pop(key)
     path = tmp_path / "small_shadow.json"
     path.write_text(json.dumps(spec))
     return path
@@ -36,11 +39,8 @@ def test_builtin_hands_carry_their_object_scale():
 
 
 def test_a_spec_without_the_field_gets_dexgraspnets_middle_scale(tmp_path):
-    spec = json.loads((importlib.resources.files("dgn_warp.hands") / "shadow" / "hand.json").read_text())
-    spec.pop("object_scale")
-    spec["package"] = "gymnasium_robotics"
-    path = tmp_path / "old.json"
-    path.write_text(json.dumps(spec))
+    path = _shadow_spec_with(tmp_path, drop=("object_scale",))
+    assert "object_scale" not in json.loads(path.read_text())
     assert load_hand(str(path), visuals=False).object_scale == DEXGRASPNET_SCALES[2]
 
 

@@ -40,13 +40,13 @@ class DatasetConfig:
     hand: str = "shadow"  # a built-in hand name or a hand spec .json
 
     def object_scales(self) -> tuple[float, ...]:
-        """[m] the scales the jobs run at: ``scales``, or when None the hand's (loading the hand: a bad ``hand`` is
-        its InputError)."""
+        """[m] the scales the jobs run at: ``scales``, or when None the hand's (a bad ``hand`` is its InputError).
+        The hand is loaded as the jobs load it (``load_hand(hand)``, cached), so planning reads it once."""
         if self.scales is not None:
             return tuple(self.scales)
         from dgn_warp.hands import load_hand
 
-        return scales_for_hand(load_hand(self.hand, visuals=False).object_scale)
+        return scales_for_hand(load_hand(self.hand).object_scale)
 
     def settings(self) -> dict:
         """The settings a job's result depends on, as recorded in its record (the batch size is not one)."""
