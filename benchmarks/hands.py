@@ -6,12 +6,16 @@
     python benchmarks/hands.py --hands allegro --pen-surface-weight 1    # E_pen sees the hand surface samples
     python benchmarks/hands.py --hands leap --surface-gate               # the gate measures them too
     python benchmarks/hands.py --hands ability --fc-friction 0.5 --fc-weight 3   # E_fc's gravity-load form
+    python benchmarks/hands.py --hands ability --seed 0,1,2              # three runs and their pooled row
 
 One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
 validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
 penetration <= 1 mm) and the same count over every grasp ("strict % all", the dataset's yield); the mean E_fc and
 the deepest penetration [mm] (Newton validation's measurement) over the kept grasps; synthesis and validation
-wall time [s]. ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``), one row each; by
+wall time [s]. "kept" counts the filter-passing grasps, and "95 % interval" is the Wilson score interval of
+"strict % kept" (``dgn_warp.metrics.success_interval``): a 64-grasp run may keep 8, and 4 of 8 is anywhere from
+22 to 78 %. ``--seed`` takes several seeds (comma-separated): one row per seed, then a pooled row ("all": counts
+summed, times added) per (hand, object, size). ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``), one row each; by
 default each hand runs at its own ``HandModel.object_scale`` (0.1 m, DexGraspNet's middle scale, for the hands of
 the ShadowHand's reach and larger; 0.07 m for ability, schunk_svh, inspire and inspire_left), as ``dgn-warp synth``
 does. ``--scales 0.1`` runs every hand at the ShadowHand's size. Validation runs on the filter-passing grasps only, as the
@@ -46,6 +50,14 @@ def _radii(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(e.reason) from None
 
 
+def _seeds(text: str) -> tuple[int, ...]:
+    """--seed: one seed or several, comma-separated and distinct (each a non-negative integer)."""
+    seeds = tuple(seed_arg(part) for part in text.split(","))
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"'{text}' repeats a seed")
+    return seeds
+
+
 def main() -> None:
     ap = Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cpu", type=device_arg)
@@ -53,7 +65,7 @@ def main() -> None:
     ap.add_argument("--objects", default="mug,bottle")
     ap.add_argument("--num", type=positive_int, default=64)
     ap.add_argument("--steps", type=positive_int, default=6000)
-    ap.add_argument("--seed", type=seed_arg, default=0)
+    ap.add_argument("--seed", type=_seeds, default=(0,), help="one seed or several, comma-separated (default: 0)")
     ap.add_argument("--scales", type=_radii, default=None,
                     help="comma-separated object radii [m] (default: each hand's own object_scale)")
     add_penetration_options(ap)
@@ -72,6 +84,7 @@ def main() -> None:
     from dgn_warp.validation import ValidationConfig
     from dgn_warp.errors import InputError
     from dgn_warp.hands import builtin_hands, load_hand
+    from dgn_warp.metrics import success_interval
     from dgn_warp.objects import load_object
     from dgn_warp.pipeline.synthesizer import synthesize
     from dgn_warp.pipeline.validator import validate_grasps
@@ -93,9 +106,20 @@ def main() -> None:
     compile_kernels(device)
     names = a.hands.split(",") if a.hands else builtin_hands()
     machine = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
-    print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {a.seed}")
-    print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'filter %':>9} {'strict % kept':>14} {'strict % all':>13} "
-          f"{'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}", flush=True)
+    print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {','.join(map(str, a.seed))}")
+    print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'seed':>4} {'filter %':>9} {'kept':>5} {'strict % kept':>14} "
+          f"{'95 % interval':>13} {'strict % all':>13} {'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}",
+          flush=True)
+
+    def row(name, oname, scale, seed, num, kept, strict, e_fc, pen, t_synth, t_valid):
+        """One printed row from counts: num grasps, kept of them pass the filter, strict of those hold."""
+        lo, hi = success_interval(strict, kept)
+        kept_pct = f"{100 * strict / kept:.1f}" if kept else "-"
+        interval = f"{100 * lo:.0f}-{100 * hi:.0f}" if kept else "-"
+        print(f"{name:>13} {oname:>7} {scale:>7.3g} {seed:>4} {100 * kept / num:>9.1f} {kept:>5} {kept_pct:>14} "
+              f"{interval:>13} {100 * strict / num:>13.1f} {e_fc:>7} {pen:>11} {t_synth:>8.1f} {t_valid:>8.1f}",
+              flush=True)
+
     warmed = False
     for name in names:
         try:
@@ -112,24 +136,31 @@ def main() -> None:
                                device=device, progress=False).grasps
                 validate_grasps(hand, obj, w, device=device, progress=False, mask=np.array([True, False]))
                 warmed = True
-            cfg = SynthesisConfig(num_grasps=a.num, seed=a.seed, annealing=AnnealingConfig(steps=a.steps),
-                                  terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
-            t = time.perf_counter()
-            g = synthesize(hand, obj, cfg, device=device, progress=False).grasps
-            t_synth = time.perf_counter() - t
-            kept = g.passed_filter
-            t = time.perf_counter()
-            if kept.any():
-                g = validate_grasps(hand, obj, g, config=ValidationConfig(hand_surface_samples=a.surface_gate),
-                                    device=device, progress=False, mask=kept)
-            t_valid = time.perf_counter() - t
-            strict = g.sim_success_strict & kept
-            n = int(kept.sum())
-            e_fc = f"{float(np.mean(g.terms['E_fc'][kept])):.3f}" if n else "-"
-            pen = f"{1000 * float(np.max(g.max_penetration[kept])):.2f}" if n else "-"
-            kept_pct = f"{100 * strict.sum() / n:.1f}" if n else "-"
-            print(f"{name:>13} {oname:>7} {scale:>7.3g} {100 * kept.mean():>9.1f} {kept_pct:>14} "
-                  f"{100 * strict.mean():>13.1f} {e_fc:>7} {pen:>11} {t_synth:>8.1f} {t_valid:>8.1f}", flush=True)
+            pooled = []  # per seed: kept, strict, E_fc of the kept, max penetration of the kept, times
+            for seed in a.seed:
+                cfg = SynthesisConfig(num_grasps=a.num, seed=seed, annealing=AnnealingConfig(steps=a.steps),
+                                      terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
+                t = time.perf_counter()
+                g = synthesize(hand, obj, cfg, device=device, progress=False).grasps
+                t_synth = time.perf_counter() - t
+                kept = g.passed_filter
+                t = time.perf_counter()
+                if kept.any():
+                    g = validate_grasps(hand, obj, g, config=ValidationConfig(hand_surface_samples=a.surface_gate),
+                                        device=device, progress=False, mask=kept)
+                t_valid = time.perf_counter() - t
+                strict = g.sim_success_strict & kept
+                pooled.append((int(kept.sum()), int(strict.sum()), g.terms["E_fc"][kept], g.max_penetration[kept],
+                               t_synth, t_valid))
+            rows = [(seed, 1, *p) for seed, p in zip(a.seed, pooled)]
+            if len(pooled) > 1:  # the pooled row: counts and times summed over the seeds
+                n, k, e_fc, pen, t_synth, t_valid = zip(*pooled)
+                rows.append(("all", len(pooled), sum(n), sum(k), np.concatenate(e_fc), np.concatenate(pen),
+                             sum(t_synth), sum(t_valid)))
+            for seed, runs, n, k, e_fc, pen, t_synth, t_valid in rows:
+                row(name, oname, scale, seed, runs * a.num, n, k,
+                    f"{float(np.mean(e_fc)):.3f}" if n else "-", f"{1000 * float(np.max(pen)):.2f}" if n else "-",
+                    t_synth, t_valid)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "QualityTable", "quality_row", "quality_table",
+__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "success_interval", "QualityTable", "quality_row", "quality_table",
            "format_table", "TABLE_COLUMNS", "FailureBreakdown", "failure_breakdown", "format_breakdown"]
 
 # The evaluation table: row label ("all", "validated") -> column key (see TABLE_COLUMNS) -> value, NaN = not computed.
@@ -120,6 +120,32 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("q1_top10_mean", "Q1 top10%", "{:.4f}"),
     ("entropy_mean", "H bits", "{:.3f}"),
 )
+
+
+def success_interval(successes: int, trials: int, *, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval (lo, hi), as fractions in [0, 1], for a success rate measured as ``successes`` of
+    ``trials``; (0, 1) when ``trials`` is 0.
+
+    Benchmark rates rest on few grasps (a 64-grasp run may keep 8), where the normal approximation's interval
+    leaves [0, 1] and collapses to a point at 0 or 1 successes; Wilson's stays inside and keeps its width.
+    """
+    if trials < 0 or not 0 <= successes <= trials:
+        raise ValueError(f"success_interval: need 0 <= successes <= trials, got {successes} of {trials}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"success_interval: confidence must be in (0, 1), got {confidence}")
+    if trials == 0:
+        return 0.0, 1.0
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(0.5 + confidence / 2)
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    # exact ends at 0 and at every trial (the formula gives them up to round-off)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == trials else min(1.0, centre + half)
+    return lo, hi
 
 
 def _finite(a) -> np.ndarray:

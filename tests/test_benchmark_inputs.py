@@ -16,6 +16,8 @@ CASES = [
     ("synthesis_quality.py", ["--objects", "mug,no_such_object"], "no_such_object"),
     ("hands.py", ["--steps", "-1"], "--steps"),
     ("hands.py", ["--scales", "0"], "--scales"),
+    ("hands.py", ["--seed", "1,1"], "--seed"),
+    ("hands.py", ["--seed", "0,x"], "--seed"),
     ("hands.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),
     ("synthesis_quality.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),
     ("hands.py", ["--fc-friction", "-0.5"], "--fc-friction"),
@@ -41,3 +43,25 @@ def test_bad_input_is_one_line_with_exit_2(script, args, named):
     lines = [line for line in (p.stdout + p.stderr).splitlines() if line.strip()]
     assert len(lines) == 1, lines
     assert "Traceback" not in lines[0] and "error" in lines[0] and named in lines[0], lines[0]
+
+
+def test_hands_benchmark_pools_its_seeds_with_an_interval():
+    """`hands.py --seed 0,1`: one row per seed and an "all" row whose counts are the seeds' sums, with the Wilson
+    interval of its strict share of the kept grasps."""
+    from dgn_warp.metrics import success_interval
+
+    p = subprocess.run([sys.executable, str(BENCHMARKS / "hands.py"), "--hands", "shadow", "--objects", "mug",
+                        "--num", "8", "--steps", "1500", "--seed", "0,1"], capture_output=True, text=True,
+                       timeout=900, env=dict(os.environ))
+    assert p.returncode == 0, p.stderr[-2000:]
+    rows = {r[3]: r for r in (line.split() for line in p.stdout.splitlines()) if r[:2] == ["shadow", "mug"]}
+    assert sorted(rows) == ["0", "1", "all"], p.stdout
+    kept = {s: int(r[5]) for s, r in rows.items()}
+    strict_all = {s: float(r[8]) for s, r in rows.items()}  # % of every grasp of the row
+    strict = {s: round(strict_all[s] * (16 if s == "all" else 8) / 100) for s in rows}
+    assert kept["all"] == kept["0"] + kept["1"] > 0, p.stdout
+    assert strict["all"] == strict["0"] + strict["1"]
+    assert float(rows["all"][4]) == pytest.approx(100 * kept["all"] / 16, abs=0.05)
+    assert float(rows["all"][6]) == pytest.approx(100 * strict["all"] / kept["all"], abs=0.05)
+    lo, hi = success_interval(strict["all"], kept["all"])
+    assert rows["all"][7] == f"{100 * lo:.0f}-{100 * hi:.0f}"

@@ -11,7 +11,7 @@ from dgn_warp.energy_terms import ENERGY_TERMS
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hands import GeomType, load_hand
 from dgn_warp.hands.kinematics import axis_angle_matrix, link_transforms, matrix_to_quat, quat_to_matrix
-from dgn_warp.metrics import format_table, joint_entropy, q1_epsilon, quality_table
+from dgn_warp.metrics import format_table, joint_entropy, q1_epsilon, quality_table, success_interval
 
 AXES6 = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
 
@@ -254,3 +254,23 @@ def test_primitive_sdf_against_trimesh(kind):
     np.testing.assert_allclose(np.linalg.norm(normal, axis=1), 1.0)
     outside = d > 0
     np.testing.assert_allclose(np.linalg.norm(q - closest, axis=1)[outside], d[outside], atol=1e-12)
+
+
+@pytest.mark.parametrize("successes,trials", [(4, 8), (1, 6), (0, 5), (5, 5), (11, 22), (37, 64)])
+@pytest.mark.parametrize("confidence", [0.95, 0.8])
+def test_success_interval_matches_scipys_wilson_interval(successes, trials, confidence):
+    from scipy.stats import binomtest
+
+    ref = binomtest(successes, trials).proportion_ci(confidence_level=confidence, method="wilson")
+    lo, hi = success_interval(successes, trials, confidence=confidence)
+    assert (lo, hi) == pytest.approx((ref.low, ref.high), abs=1e-12)
+    assert 0 <= lo <= successes / trials <= hi <= 1
+
+
+def test_success_interval_of_no_trials_is_everything_and_bad_counts_are_refused():
+    assert success_interval(0, 0) == (0.0, 1.0)
+    for bad in [(3, 2), (-1, 4), (1, -1)]:
+        with pytest.raises(ValueError, match="successes <= trials"):
+            success_interval(*bad)
+    with pytest.raises(ValueError, match="confidence"):
+        success_interval(1, 2, confidence=1.0)
