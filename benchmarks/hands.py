@@ -111,9 +111,13 @@ def main() -> None:
           f"{'95 % interval':>13} {'strict % all':>13} {'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}",
           flush=True)
 
-    def row(name, oname, scale, seed, num, kept, strict, e_fc, pen, t_synth, t_valid):
-        """One printed row from counts: num grasps, kept of them pass the filter, strict of those hold."""
+    def row(name, oname, scale, seed, runs, kept, strict, e_fc, pen, t_synth, t_valid):
+        """One printed row from ``runs`` runs of ``a.num`` grasps: ``kept`` of them pass the filter and ``strict``
+        of those hold; ``e_fc`` and ``pen`` [m] are the kept grasps' values."""
+        num = runs * a.num
         lo, hi = success_interval(strict, kept)
+        e_fc = f"{float(np.mean(e_fc)):.3f}" if kept else "-"
+        pen = f"{1000 * float(np.max(pen)):.2f}" if kept else "-"
         kept_pct = f"{100 * strict / kept:.1f}" if kept else "-"
         interval = f"{100 * lo:.0f}-{100 * hi:.0f}" if kept else "-"
         print(f"{name:>13} {oname:>7} {scale:>7.3g} {seed:>4} {100 * kept / num:>9.1f} {kept:>5} {kept_pct:>14} "
@@ -152,15 +156,11 @@ def main() -> None:
                 strict = g.sim_success_strict & kept
                 pooled.append((int(kept.sum()), int(strict.sum()), g.terms["E_fc"][kept], g.max_penetration[kept],
                                t_synth, t_valid))
-            rows = [(seed, 1, *p) for seed, p in zip(a.seed, pooled)]
-            if len(pooled) > 1:  # the pooled row: counts and times summed over the seeds
+                row(name, oname, scale, seed, 1, *pooled[-1])  # each seed's row as soon as it is done
+            if len(pooled) > 1:  # then the pooled row: counts and times summed over the seeds
                 n, k, e_fc, pen, t_synth, t_valid = zip(*pooled)
-                rows.append(("all", len(pooled), sum(n), sum(k), np.concatenate(e_fc), np.concatenate(pen),
-                             sum(t_synth), sum(t_valid)))
-            for seed, runs, n, k, e_fc, pen, t_synth, t_valid in rows:
-                row(name, oname, scale, seed, runs * a.num, n, k,
-                    f"{float(np.mean(e_fc)):.3f}" if n else "-", f"{1000 * float(np.max(pen)):.2f}" if n else "-",
-                    t_synth, t_valid)
+                row(name, oname, scale, "all", len(pooled), sum(n), sum(k), np.concatenate(e_fc), np.concatenate(pen),
+                    sum(t_synth), sum(t_valid))
 
 
 if __name__ == "__main__":
