@@ -8,22 +8,23 @@
     python benchmarks/hands.py --hands ability --fc-friction 0.5 --fc-weight 3   # E_fc's gravity-load form
     python benchmarks/hands.py --hands ability --seed 0,1,2              # three runs and their pooled row
 
-One row per (hand, object): the share of grasps passing the filter ("filter %"); of those, the share passing strict
-validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity along all 6 axes,
-penetration <= 1 mm) and the same count over every grasp ("strict % all", the dataset's yield); the mean E_fc and
-the deepest penetration [mm] (Newton validation's measurement) over the kept grasps; synthesis and validation
-wall time [s]. "kept" counts the filter-passing grasps, and "95 % interval" is the Wilson score interval of
-"strict % kept" (``dgn_warp.metrics.success_interval``): a 64-grasp run may keep 8, and 4 of 8 is anywhere from
-22 to 78 %. ``--seed`` takes several seeds (comma-separated): one row per seed, then a pooled row ("all": counts
-summed, times added) per (hand, object, size). ``--scales`` runs every object at each radius [m] (``load_object``'s ``scale``), one row each; by
-default each hand runs at its own ``HandModel.object_scale`` (0.1 m, DexGraspNet's middle scale, for the hands of
-the ShadowHand's reach and larger; 0.07 m for ability, schunk_svh, inspire and inspire_left), as ``dgn-warp synth``
-does. ``--scales 0.1`` runs every hand at the ShadowHand's size. Validation runs on the filter-passing grasps only, as the
-pipeline does. The kernels are compiled and warmed up before the first row, so rows time warm runs. Hands whose
-optional package is missing are listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)``
-and ``--surface-gate`` sets ``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by
-default). ``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields
-of those names (``friction`` off by default: the reference's E_fc).
+One row per (hand, object, size, seed): the share of grasps passing the filter ("filter %"); of those, the share
+passing strict validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity
+along all 6 axes, penetration <= 1 mm) and the same count over every grasp ("strict % all", the dataset's yield);
+the mean E_fc and the deepest penetration [mm] (Newton validation's measurement) over the kept grasps; synthesis
+and validation wall time [s]. "kept" counts the filter-passing grasps, and "95 % interval" is the Wilson score
+interval of "strict % kept" (``dgn_warp.metrics.success_interval``): a 64-grasp run may keep 8, and 4 of 8 is
+anywhere from 22 to 78 %. ``--seed`` takes several seeds (comma-separated): one row per seed, then a pooled row
+("all": counts summed, times added) per (hand, object, size). ``--scales`` runs every object at each radius [m]
+(``load_object``'s ``scale``), one row each; by default each hand runs at its own ``HandModel.object_scale``
+(0.1 m, DexGraspNet's middle scale, for the hands of the ShadowHand's reach and larger; 0.07 m for ability,
+schunk_svh, inspire and inspire_left), as ``dgn-warp synth`` does. ``--scales 0.1`` runs every hand at the
+ShadowHand's size. Validation runs on the filter-passing grasps only, as the pipeline does. The kernels are
+compiled and warmed up before the first row, so rows time warm runs. Hands whose optional package is missing are
+listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)`` and ``--surface-gate`` sets
+``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by default).
+``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields of those
+names (``friction`` off by default: the reference's E_fc).
 """
 
 from __future__ import annotations
