@@ -277,6 +277,13 @@ def format_breakdown(b: FailureBreakdown) -> str:
         return "\n".join(lines)
     lines.append(f"failed validation: paper criterion {b.failed_paper} of {b.validated}, strict {b.failed_strict} "
                  f"of {b.validated}")
+
+    def held(failed: int) -> str:  # "k of n, p % (95 % interval lo-hi %)": few validated grasps, a wide interval
+        k = b.validated - failed
+        lo, hi = success_interval(k, b.validated)
+        return f"{k} of {b.validated}, {100 * k / b.validated:.1f} % (95 % interval {100 * lo:.0f}-{100 * hi:.0f} %)"
+
+    lines.append(f"  held: paper criterion {held(b.failed_paper)}; strict {held(b.failed_strict)}")
     if b.failed_paper or b.failed_strict:
         if not b.directions_available:
             lines.append("  by direction: unavailable (the stage was validated before per-direction results were "

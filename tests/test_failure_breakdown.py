@@ -65,6 +65,9 @@ def test_breakdown_counts_known_failures(shadow):
     text = format_breakdown(b)
     assert "failed the filter: 5 of 8" in text and "E_joints 1" in text
     assert "strict criterion, failed per direction: +x 0, -x 1, +y 1, -y 1, +z 0, -z 1" in text
+    # the held shares with their Wilson intervals: 2 of 3 (21-94 %) and 1 of 3 (6-79 %)
+    assert ("held: paper criterion 2 of 3, 66.7 % (95 % interval 21-94 %); strict 1 of 3, 33.3 % "
+            "(95 % interval 6-79 %)") in text
 
 
 def test_breakdown_without_direction_records(shadow):
