@@ -1,4 +1,5 @@
-"""Grasp quality metrics: the Ferrari-Canny epsilon (Q1), joint-angle entropy (diversity) and the evaluation table.
+"""Grasp quality metrics: the Ferrari-Canny epsilon (Q1), joint-angle entropy (diversity), the evaluation table and
+the confidence interval of a success rate.
 
 Q1 works on contacts already extracted from a grasp (see :mod:`dgn_warp.contacts`); the table reads the per-grasp
 fields a :class:`~dgn_warp.grasps.GraspSet` carries after validation and evaluation.
@@ -21,12 +22,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
+from statistics import NormalDist
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "success_interval", "QualityTable", "quality_row", "quality_table",
-           "format_table", "TABLE_COLUMNS", "FailureBreakdown", "failure_breakdown", "format_breakdown"]
+__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "success_interval", "QualityTable", "quality_row",
+           "quality_table", "format_table", "TABLE_COLUMNS", "FailureBreakdown", "failure_breakdown", "format_breakdown"]
 
 # The evaluation table: row label ("all", "validated") -> column key (see TABLE_COLUMNS) -> value, NaN = not computed.
 QualityTable = dict[str, dict[str, float]]
@@ -135,8 +137,6 @@ def success_interval(successes: int, trials: int, *, confidence: float = 0.95) -
         raise ValueError(f"success_interval: confidence must be in (0, 1), got {confidence}")
     if trials == 0:
         return 0.0, 1.0
-    from statistics import NormalDist
-
     z = NormalDist().inv_cdf(0.5 + confidence / 2)
     p = successes / trials
     denom = 1 + z * z / trials
