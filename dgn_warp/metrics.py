@@ -27,8 +27,9 @@ from statistics import NormalDist
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "success_interval", "QualityTable", "quality_row",
-           "quality_table", "format_table", "TABLE_COLUMNS", "FailureBreakdown", "failure_breakdown", "format_breakdown"]
+__all__ = ["friction_cone_wrenches", "q1_epsilon", "joint_entropy", "success_interval", "format_rate",
+           "QualityTable", "quality_row", "quality_table", "format_table", "TABLE_COLUMNS", "FailureBreakdown",
+           "failure_breakdown", "format_breakdown"]
 
 # The evaluation table: row label ("all", "validated") -> column key (see TABLE_COLUMNS) -> value, NaN = not computed.
 QualityTable = dict[str, dict[str, float]]
@@ -146,6 +147,14 @@ def success_interval(successes: int, trials: int, *, confidence: float = 0.95) -
     lo = 0.0 if successes == 0 else max(0.0, centre - half)
     hi = 1.0 if successes == trials else min(1.0, centre + half)
     return lo, hi
+
+
+def format_rate(successes: int, trials: int, *, counted: str = "") -> str:
+    """``"k of n<counted>, p % (95 % interval lo-hi %)"``, the one way the CLI prints a success rate (``counted``
+    names what n counts, e.g. ``" simulated"``); a rate from a few grasps is read with its spread."""
+    lo, hi = success_interval(successes, trials)
+    pct = f"{100 * successes / trials:.1f} %" if trials else "-"
+    return f"{successes} of {trials}{counted}, {pct} (95 % interval {100 * lo:.0f}-{100 * hi:.0f} %)"
 
 
 def _finite(a) -> np.ndarray:
@@ -277,13 +286,8 @@ def format_breakdown(b: FailureBreakdown) -> str:
         return "\n".join(lines)
     lines.append(f"failed validation: paper criterion {b.failed_paper} of {b.validated}, strict {b.failed_strict} "
                  f"of {b.validated}")
-
-    def held(failed: int) -> str:  # "k of n, p % (95 % interval lo-hi %)": few validated grasps, a wide interval
-        k = b.validated - failed
-        lo, hi = success_interval(k, b.validated)
-        return f"{k} of {b.validated}, {100 * k / b.validated:.1f} % (95 % interval {100 * lo:.0f}-{100 * hi:.0f} %)"
-
-    lines.append(f"  held: paper criterion {held(b.failed_paper)}; strict {held(b.failed_strict)}")
+    lines.append(f"  held: paper criterion {format_rate(b.validated - b.failed_paper, b.validated)}; "
+                 f"strict {format_rate(b.validated - b.failed_strict, b.validated)}")
     if b.failed_paper or b.failed_strict:
         if not b.directions_available:
             lines.append("  by direction: unavailable (the stage was validated before per-direction results were "

@@ -50,8 +50,8 @@ def test_validate_names_skipped_grasps_and_agrees_with_eval(synthesized, tmp_pat
     assert rows["validated"] == ("1 of 2 simulated (every grasp); skipped 1 for penetration over 1 mm, counted as "
                                  "failures")
     # one simulated grasp: held (1 of 1, interval 21-100 %) or not (0 of 1, 0-79 %)
-    assert rows["paper criterion"] in ("1 of 1 simulated (100.0%; 95 % interval 21-100%)",
-                                       "0 of 1 simulated (0.0%; 95 % interval 0-79%)"), rows["paper criterion"]
+    assert rows["paper criterion"] in ("1 of 1 simulated, 100.0 % (95 % interval 21-100 %)",
+                                       "0 of 1 simulated, 0.0 % (95 % interval 0-79 %)"), rows["paper criterion"]
     assert "per simulated grasp" in rows["time: validate"]
     assert main(["eval", str(stage), "--sheet", str(tmp_path / "s.png")]) == 0
     validated_row = next(ln for ln in capfd.readouterr().out.splitlines() if ln.startswith("validated"))

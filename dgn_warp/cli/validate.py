@@ -34,6 +34,8 @@ def validation_rows(g, mask, selected_as: str, seconds: float, config) -> list[t
     counts the same grasps); the protocol's own success first."""
     import numpy as np
 
+    from dgn_warp.metrics import format_rate
+
     limit_mm = 1000 * config.max_penetration
     n = int(mask.sum())
     simulated = mask & np.isfinite(g.object_displacement)
@@ -49,14 +51,8 @@ def validation_rows(g, mask, selected_as: str, seconds: float, config) -> list[t
     if n == 0:
         return [("validated", f"none (no grasp {selected_as})")]
 
-    def rate(flags):  # with the 95 % Wilson interval: a rate from a few grasps is read with its spread
-        from dgn_warp.metrics import success_interval
-
-        k = int((flags & simulated).sum())
-        if not n_sim:
-            return "-"
-        lo, hi = success_interval(k, n_sim)
-        return f"{k} of {n_sim} simulated ({100.0 * k / n_sim:.1f}%; 95 % interval {100 * lo:.0f}-{100 * hi:.0f}%)"
+    def rate(flags):
+        return format_rate(int((flags & simulated).sum()), n_sim, counted=" simulated") if n_sim else "-"
 
     proto = config.protocol
     moved = f"< {100 * config.max_displacement:g} cm and < {config.max_rotation_deg:g} deg"
