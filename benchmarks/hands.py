@@ -7,6 +7,7 @@
     python benchmarks/hands.py --hands leap --surface-gate               # the gate measures them too
     python benchmarks/hands.py --hands ability --fc-friction 0.5 --fc-weight 3   # E_fc's gravity-load form
     python benchmarks/hands.py --hands ability --seed 0,1,2              # three runs and their pooled row
+    python benchmarks/hands.py --closure-friction 0.5                    # each row also with the closure test
 
 One row per (hand, object, size, seed): the share of grasps passing the filter ("filter %"); of those, the share
 passing strict validation in Newton ("strict % kept": the object moves < 2 cm and turns < 15 deg under gravity
@@ -24,7 +25,11 @@ compiled and warmed up before the first row, so rows time warm runs. Hands whose
 listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)`` and ``--surface-gate`` sets
 ``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by default).
 ``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields of those
-names (``friction`` off by default: the reference's E_fc).
+names (``friction`` off by default: the reference's E_fc). ``--closure-friction MU`` prints, under each row (filter
+"reference"), the same grasps under the filter with ``FilterConfig(closure_friction=MU)`` (filter "closure@MU"): the
+kept grasps whose touching links' contacts have Q1 = 0 at friction MU are dropped (``dgn_warp.filter.closure_q1``,
+the function the synthesizer calls), their validation outcomes read from the one validation of the reference's kept
+grasps (each world is simulated on its own), and the test's time added to "synth s".
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import sys
 import time
 
 from dgn_warp.cli.common import (Parser, add_force_closure_options, add_penetration_options, device_arg,
-                                 force_closure_fields, positive_int, run_script, seed_arg)
+                                 force_closure_fields, positive_float, positive_int, run_script, seed_arg)
 
 
 def _radii(text: str) -> tuple[float, ...]:
@@ -69,6 +74,8 @@ def main() -> None:
     ap.add_argument("--seed", type=_seeds, default=(0,), help="one seed or several, comma-separated (default: 0)")
     ap.add_argument("--scales", type=_radii, default=None,
                     help="comma-separated object radii [m] (default: each hand's own object_scale)")
+    ap.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
+                    help="also print each row under the filter's closure test at this friction (default: off)")
     add_penetration_options(ap)
     add_force_closure_options(ap)
     a = ap.parse_args()
@@ -81,7 +88,7 @@ def main() -> None:
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import init_warp
     from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
-    from dgn_warp.filter import FilterConfig
+    from dgn_warp.filter import FilterConfig, closure_q1
     from dgn_warp.validation import ValidationConfig
     from dgn_warp.errors import InputError
     from dgn_warp.hands import builtin_hands, load_hand
@@ -108,11 +115,12 @@ def main() -> None:
     names = a.hands.split(",") if a.hands else builtin_hands()
     machine = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
     print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {','.join(map(str, a.seed))}")
-    print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'seed':>4} {'filter %':>9} {'kept':>5} {'strict % kept':>14} "
+    print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'seed':>4} {'filter':>11} {'filter %':>9} {'kept':>5} "
+          f"{'strict % kept':>14} "
           f"{'95 % interval':>13} {'strict % all':>13} {'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}",
           flush=True)
 
-    def row(name, oname, scale, seed, runs, kept, strict, e_fc, pen, t_synth, t_valid):
+    def row(name, oname, scale, seed, label, runs, kept, strict, e_fc, pen, t_synth, t_valid):
         """One printed row from ``runs`` runs of ``a.num`` grasps: ``kept`` of them pass the filter and ``strict``
         of those hold; ``e_fc`` and ``pen`` [m] are the kept grasps' values."""
         num = runs * a.num
@@ -121,7 +129,8 @@ def main() -> None:
         pen = f"{1000 * float(np.max(pen)):.2f}" if kept else "-"
         kept_pct = f"{100 * strict / kept:.1f}" if kept else "-"
         interval = f"{100 * lo:.0f}-{100 * hi:.0f}" if kept else "-"
-        print(f"{name:>13} {oname:>7} {scale:>7.3g} {seed:>4} {100 * kept / num:>9.1f} {kept:>5} {kept_pct:>14} "
+        print(f"{name:>13} {oname:>7} {scale:>7.3g} {seed:>4} {label:>11} {100 * kept / num:>9.1f} {kept:>5} "
+              f"{kept_pct:>14} "
               f"{interval:>13} {100 * strict / num:>13.1f} {e_fc:>7} {pen:>11} {t_synth:>8.1f} {t_valid:>8.1f}",
               flush=True)
 
@@ -141,7 +150,8 @@ def main() -> None:
                                device=device, progress=False).grasps
                 validate_grasps(hand, obj, w, device=device, progress=False, mask=np.array([True, False]))
                 warmed = True
-            pooled = []  # per seed: kept, strict, E_fc of the kept, max penetration of the kept, times
+            labels = ("reference",) + (() if a.closure_friction is None else (f"closure@{a.closure_friction:g}",))
+            pooled = {label: [] for label in labels}  # per seed: kept, strict, E_fc and max pen of the kept, times
             for seed in a.seed:
                 cfg = SynthesisConfig(num_grasps=a.num, seed=seed, annealing=AnnealingConfig(steps=a.steps),
                                       terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
@@ -154,14 +164,21 @@ def main() -> None:
                     g = validate_grasps(hand, obj, g, config=ValidationConfig(hand_surface_samples=a.surface_gate),
                                         device=device, progress=False, mask=kept)
                 t_valid = time.perf_counter() - t
-                strict = g.sim_success_strict & kept
-                pooled.append((int(kept.sum()), int(strict.sum()), g.terms["E_fc"][kept], g.max_penetration[kept],
-                               t_synth, t_valid))
-                row(name, oname, scale, seed, 1, *pooled[-1])  # each seed's row as soon as it is done
-            if len(pooled) > 1:  # then the pooled row: counts and times summed over the seeds
-                n, k, e_fc, pen, t_synth, t_valid = zip(*pooled)
-                row(name, oname, scale, "all", len(pooled), sum(n), sum(k), np.concatenate(e_fc), np.concatenate(pen),
-                    sum(t_synth), sum(t_valid))
+                sets = {"reference": (kept, t_synth)}
+                if a.closure_friction is not None:
+                    t = time.perf_counter()
+                    closed = kept & (closure_q1(hand, obj, g, kept, a.closure_friction) > 0)
+                    sets[labels[1]] = (closed, t_synth + time.perf_counter() - t)
+                for label, (sel, t_s) in sets.items():
+                    strict = g.sim_success_strict & sel
+                    pooled[label].append((int(sel.sum()), int(strict.sum()), g.terms["E_fc"][sel],
+                                          g.max_penetration[sel], t_s, t_valid))
+                    row(name, oname, scale, seed, label, 1, *pooled[label][-1])  # each seed's rows when done
+            for label, runs in pooled.items():
+                if len(runs) > 1:  # then the pooled rows: counts and times summed over the seeds
+                    n, k, e_fc, pen, t_synth, t_valid = zip(*runs)
+                    row(name, oname, scale, "all", label, len(runs), sum(n), sum(k), np.concatenate(e_fc),
+                        np.concatenate(pen), sum(t_synth), sum(t_valid))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 """The filter: which synthesized grasps are kept for validation.
 
 A grasp passes when its geometric quantities are within :class:`FilterConfig` and every energy term with a
-threshold (``filter_max`` of :mod:`dgn_warp.energy_terms`) is at or below it.
+threshold (``filter_max`` of :mod:`dgn_warp.energy_terms`) is at or below it, and, with
+``FilterConfig.closure_friction`` set, when the contacts of all the links touching the object are in force closure
+at that friction (:func:`closure_q1` > 0; off by default, as the reference).
 """
 
 from __future__ import annotations
@@ -11,6 +13,9 @@ import dataclasses
 import numpy as np
 
 from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm
+from dgn_warp.field_ranges import POSITIVE_OR_NONE, check_fields, checked
+
+CLOSURE = "closure"  # the closure test's name among filter_terms()
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -30,24 +35,49 @@ class FilterConfig:
     # reference's measure (object points in the hand). On it keeps the ShadowHand's grasps but rejects most of the
     # other hands' kept grasps, which reach 1-3 mm into the object by their primitives (benchmarks/RESULTS.md).
     hand_surface_samples: bool = False
+    # [1] friction coefficient of the closure test, None: off (the reference's filter). With it set, a grasp that
+    # passes every other test also needs the contacts of all its links within 1 mm of the object (the links
+    # validation squeezes, not only the n sampled contacts) to be in force closure with this friction: Ferrari-Canny
+    # Q1 > 0 (GraspSet.closure_q1). The sampled contacts' E_fc does not tell held from lost grasps; this Q1 does
+    # (at 0.5, over seven ShadowHand shapes: 76 of 117 kept, 43 of the 46 that hold; benchmarks/RESULTS.md,
+    # "Which grasps hold"). It costs ~0.3 s per tested grasp on the CPU (the contact search is trimesh's).
+    closure_friction: float | None = checked(None, POSITIVE_OR_NONE)
+
+    def __post_init__(self):
+        check_fields(self)  # the fields declared with a range (dgn_warp.field_ranges)
 
 
 def filter_terms(terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> tuple[str, ...]:
-    """The filter's terms, in the order reports list them: the two geometric ones, then the energy terms that have
-    a threshold."""
-    return ("contact distance", "penetration", *(t.name for t in terms if t.filter_max is not None))
+    """The filter's terms, in the order reports list them: the two geometric ones, the energy terms that have a
+    threshold, then the closure test (counted only where it ran)."""
+    return ("contact distance", "penetration", *(t.name for t in terms if t.filter_max is not None), CLOSURE)
+
+
+def closure_q1(hand, obj, grasps, which, friction: float) -> np.ndarray:
+    """(N,) float32: Q1 at ``friction`` of the contacts of the links touching ``obj`` (within 1 mm, as validation's
+    pre-squeeze), for the grasps ``which`` (an (N,) mask) selects; NaN for the others. Torques are normalized by
+    the object's radius (:func:`dgn_warp.contacts.grasp_q1`)."""
+    from dgn_warp.contacts import grasp_q1
+
+    out = np.full(len(grasps), np.nan, dtype=np.float32)
+    idx = np.flatnonzero(np.asarray(which, dtype=bool))
+    if len(idx):
+        out[idx] = grasp_q1(hand, grasps.subset(idx), obj, mu=friction)
+    return out
 
 
 
 def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
                          config: FilterConfig = FilterConfig(),
-                         energy_terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> dict[str, np.ndarray]:
+                         energy_terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS,
+                         closure: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Which term stops each grasp passing the filter: name in :func:`filter_terms` (plus ``"not evaluated"``: NaN
     E_fc, a grasp whose energies were never computed) -> (N,) bool, True where that term is over its threshold.
 
     ``terms`` maps energy term names to (N,) values, the distances are (N,) [m]. A grasp can fail several terms. A
     NaN value fails its own term (a NaN compares False), so a grasp passes the filter exactly when no entry is
-    True.
+    True. ``closure`` is ``GraspSet.closure_q1``: the closure test fails where it ran (finite) and found Q1 = 0;
+    it runs only on grasps that pass every other test, so they fail it alone.
     """
     cd = np.asarray(contact_distance_max, dtype=np.float64)
     pen = np.asarray(penetration, dtype=np.float64)
@@ -57,6 +87,8 @@ def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.
     for t in energy_terms:
         if t.filter_max is not None:
             out[t.name] = ~(np.asarray(terms[t.name], dtype=np.float64) <= t.filter_max)
+    q = np.full(len(cd), np.nan) if closure is None else np.asarray(closure, dtype=np.float64)
+    out[CLOSURE] = np.isfinite(q) & ~(q > 0)
     return out
 
 

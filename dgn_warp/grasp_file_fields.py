@@ -51,6 +51,7 @@ EXTRA_FIELDS = (
     ("max_penetration", "max_penetration", float),
     ("q1", "q1", float),
     ("contact_distance_max", "contact_distance_max", float),
+    ("closure_q1", "closure_q1", float),
 )
 
 

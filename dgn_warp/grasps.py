@@ -38,13 +38,17 @@ class GraspSet:
     q1: np.ndarray | None = None  # (N,) float32, Ferrari-Canny epsilon
     contact_distance_max: np.ndarray | None = None  # (N,) float32 [m], max |d| of the final contact points
     direction_outcome: np.ndarray | None = None  # (N, 6) int8, per test direction: DIRECTION_* bits, -1 not run
+    # (N,) float32, the filter's closure test (FilterConfig.closure_friction): Q1 of the contacts of the links
+    # touching the object, at that friction; NaN where it was not computed (test off, or another test failed first)
+    closure_q1: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.root_position)
         for name in ("sim_success", "sim_success_strict"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros(n, dtype=bool))
-        for name in ("object_displacement", "object_rotation", "max_penetration", "q1", "contact_distance_max"):
+        for name in ("object_displacement", "object_rotation", "max_penetration", "q1", "contact_distance_max",
+                     "closure_q1"):
             if getattr(self, name) is None:
                 setattr(self, name, np.full(n, np.nan, dtype=np.float32))
         if self.direction_outcome is None:

@@ -35,10 +35,11 @@ GRASP_ARRAYS = (
     ("dgn:q1", "q1", "float[]", np.float32, 0),
     ("dgn:contactDistanceMax", "contact_distance_max", "float[]", np.float32, 0),
     ("dgn:directionOutcome", "direction_outcome", "int[]", np.int8, 6),
+    ("dgn:closureQ1", "closure_q1", "float[]", np.float32, 0),
 )
 
 # Attributes a reader accepts as absent (stages written before they existed); the GraspSet default stands in.
-OPTIONAL_ARRAYS = frozenset({"dgn:directionOutcome"})
+OPTIONAL_ARRAYS = frozenset({"dgn:directionOutcome", "dgn:closureQ1"})
 # USD array types stored flat (one scalar per value): k values per grasp are k consecutive entries.
 FLAT_TYPES = frozenset({"float[]", "int[]", "bool[]"})
 

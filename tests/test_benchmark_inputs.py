@@ -24,6 +24,7 @@ CASES = [
     ("synthesis_quality.py", ["--fc-load", "0"], "--fc-load"),
     ("synthesis_quality.py", ["--fc-friction", "0.5", "--fc-force-ratio", "0.5"], "force_ratio"),
     ("hands.py", ["--fc-weight", "x"], "--fc-weight"),
+    ("hands.py", ["--closure-friction", "-1"], "--closure-friction"),
     ("end_to_end.py", ["--device", "tpu"], "--device"),
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
@@ -46,22 +47,32 @@ def test_bad_input_is_one_line_with_exit_2(script, args, named):
 
 
 def test_hands_benchmark_pools_its_seeds_with_an_interval():
-    """`hands.py --seed 0,1`: one row per seed and an "all" row whose counts are the seeds' sums, with the Wilson
-    interval of its strict share of the kept grasps."""
+    """`hands.py --seed 0,1 --closure-friction 0.5`: per filter, one row per seed and an "all" row whose counts are
+    the seeds' sums, with the Wilson interval of its strict share of the kept grasps; the closure rows keep a
+    subset of the reference rows' grasps."""
     from dgn_warp.metrics import success_interval
 
     p = subprocess.run([sys.executable, str(BENCHMARKS / "hands.py"), "--hands", "shadow", "--objects", "mug",
-                        "--num", "8", "--steps", "1500", "--seed", "0,1"], capture_output=True, text=True,
-                       timeout=900, env=dict(os.environ))
+                        "--num", "8", "--steps", "1500", "--seed", "0,1", "--closure-friction", "0.5"],
+                       capture_output=True, text=True, timeout=900, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
-    rows = {r[3]: r for r in (line.split() for line in p.stdout.splitlines()) if r[:2] == ["shadow", "mug"]}
-    assert sorted(rows) == ["0", "1", "all"], p.stdout
-    kept = {s: int(r[5]) for s, r in rows.items()}
-    strict_all = {s: float(r[8]) for s, r in rows.items()}  # % of every grasp of the row
-    strict = {s: round(strict_all[s] * (16 if s == "all" else 8) / 100) for s in rows}
-    assert kept["all"] == kept["0"] + kept["1"] > 0, p.stdout
-    assert strict["all"] == strict["0"] + strict["1"]
-    assert float(rows["all"][4]) == pytest.approx(100 * kept["all"] / 16, abs=0.05)
-    assert float(rows["all"][6]) == pytest.approx(100 * strict["all"] / kept["all"], abs=0.05)
-    lo, hi = success_interval(strict["all"], kept["all"])
-    assert rows["all"][7] == f"{100 * lo:.0f}-{100 * hi:.0f}"
+    table = [r for r in (line.split() for line in p.stdout.splitlines()) if r[:2] == ["shadow", "mug"]]
+    kept, strict = {}, {}
+    for label in ("reference", "closure@0.5"):
+        rows = {r[3]: r for r in table if r[4] == label}
+        assert sorted(rows) == ["0", "1", "all"], p.stdout
+        kept[label] = {s: int(r[6]) for s, r in rows.items()}
+        strict_all = {s: float(r[9]) for s, r in rows.items()}  # % of every grasp of the row
+        strict[label] = {s: round(strict_all[s] * (16 if s == "all" else 8) / 100) for s in rows}
+        k, h = kept[label], strict[label]
+        assert k["all"] == k["0"] + k["1"], p.stdout
+        assert h["all"] == h["0"] + h["1"]
+        assert float(rows["all"][5]) == pytest.approx(100 * k["all"] / 16, abs=0.05)
+        if k["all"]:
+            assert float(rows["all"][7]) == pytest.approx(100 * h["all"] / k["all"], abs=0.05)
+            lo, hi = success_interval(h["all"], k["all"])
+            assert rows["all"][8] == f"{100 * lo:.0f}-{100 * hi:.0f}"
+    assert kept["reference"]["all"] > 0, p.stdout
+    for s in ("0", "1"):  # the closure test only drops grasps, and never turns a lost one into a held one
+        assert kept["closure@0.5"][s] <= kept["reference"][s]
+        assert strict["closure@0.5"][s] <= strict["reference"][s]

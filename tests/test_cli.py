@@ -103,3 +103,22 @@ def test_tiny_synth_run_writes_a_valid_stage(tmp_path):
     grasps = stage.grasps
     assert len(grasps) == 3 and stage.obj.source == "box" and stage.obj.name == "box"
     assert np.all(np.isfinite(grasps.root_position)) and np.all(np.isfinite(grasps.energy))
+    assert "closure test" not in so  # off by default
+    assert np.isnan(grasps.closure_q1).all()
+
+
+def test_synth_closure_friction_reaches_the_filter(tmp_path):
+    """--closure-friction MU is FilterConfig(closure_friction=MU): the summary reports the test and the stage
+    records Q1 on exactly the grasps it tested (those passing the other tests)."""
+    from dgn_warp.stages import read_grasp_stage
+
+    out = tmp_path / "closure.usda"
+    rc, so, se = run_cli("synth", "--object", "bottle", "--num", "16", "--seed", "5", "--steps", "1500",
+                         "--closure-friction", "0.5", "--out", str(out), "--quiet")
+    assert rc == 0, se
+    g = read_grasp_stage(str(out)).grasps
+    tested = np.isfinite(g.closure_q1)
+    failed = int((tested & (g.closure_q1 <= 0)).sum())
+    assert tested.sum() >= 3
+    assert f"{failed} of {int(tested.sum())} grasps passing the other tests have Q1 = 0: not kept" in so
+    np.testing.assert_array_equal(g.passed_filter, tested & (g.closure_q1 > 0))

@@ -125,3 +125,37 @@ def test_bad_direction_values_are_refused(shadow, tmp_path):
     stage.GetRootLayer().Save()
     with pytest.raises(InputError, match="directionOutcome"):
         read_grasp_stage(path)
+
+
+def test_closure_failures_are_counted_where_the_test_ran(shadow, tmp_path):
+    """GraspSet.closure_q1 (FilterConfig.closure_friction): a grasp it tested with Q1 = 0 fails the closure test
+    and eval's breakdown names it; untested grasps (NaN) do not fail it, and a set it never ran on has no
+    closure entry at all."""
+    from dgn_warp.filter import CLOSURE, filter_terms
+    from dgn_warp.objects import object_from_arrays
+    from dgn_warp.stages import read_grasp_stage, write_grasp_stage
+
+    g = known_failures(shadow)
+    assert CLOSURE not in failure_breakdown(g).filter_terms  # never ran
+    assert "closure" not in format_breakdown(failure_breakdown(g))
+    assert filter_terms()[-1] == CLOSURE
+    g.closure_q1[:3] = [0.05, 0.0, 0.01]  # grasps 0-2 passed the other tests; grasp 1 has no force closure
+    g.passed_filter[1] = False
+    per = filter_term_failures(g.terms, g.contact_distance_max, g.max_penetration, closure=g.closure_q1)
+    np.testing.assert_array_equal(per[CLOSURE], [0, 1, 0, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(~np.any(list(per.values()), axis=0), g.passed_filter)
+    b = failure_breakdown(g)
+    assert b.failed_filter == 6 and b.filter_terms[CLOSURE] == 1
+    assert "closure 1" in format_breakdown(b)
+    import trimesh  # and through a stage, where dgn:closureQ1 carries it
+
+    m = trimesh.creation.box((0.1, 0.05, 0.08))
+    path = str(tmp_path / "g.usda")
+    write_grasp_stage(path, g, hand=shadow, obj=object_from_arrays(m.vertices, m.faces, scale=0.08, source="box"))
+    assert failure_breakdown(read_grasp_stage(path).grasps).filter_terms[CLOSURE] == 1
+
+
+def test_closure_friction_is_checked():
+    with pytest.raises(ValueError, match="closure_friction"):
+        FilterConfig(closure_friction=0.0)
+    assert FilterConfig(closure_friction=0.5).closure_friction == 0.5 and FilterConfig().closure_friction is None

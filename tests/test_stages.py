@@ -41,7 +41,8 @@ def random_grasps(hand, n=N, seed=0) -> GraspSet:
         sim_success=rng.random(n) < 0.5, sim_success_strict=np.zeros(n, bool),
         object_displacement=disp, object_rotation=f32(np.where(np.isnan(disp), np.nan, rng.random(n) * 10)),
         max_penetration=f32(np.full(n, np.nan)), q1=f32(rng.random(n)),
-        contact_distance_max=f32(rng.random(n) * 1e-3))
+        contact_distance_max=f32(rng.random(n) * 1e-3),
+        closure_q1=f32(np.where(np.arange(n) % 3 != 0, rng.random(n) * 0.1, np.nan)))
 
 
 def box_mesh():

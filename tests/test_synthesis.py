@@ -111,3 +111,26 @@ def test_a_short_run_on_a_3mm_plate_keeps_some_grasps(shadow, tmp_path):
     g = synthesize(shadow, obj, SynthesisConfig(num_grasps=32, annealing=AnnealingConfig(steps=2000)),
                    device="cpu", progress=False).grasps
     assert g.passed_filter.sum() >= 2, f"{g.passed_filter.sum()} of 32 grasps passed the filter on the plate"
+
+
+def test_the_closure_test_drops_exactly_the_kept_grasps_without_force_closure(shadow):
+    """FilterConfig(closure_friction=0.5) changes no pose: it runs after the other filter tests, on the grasps that
+    pass them, and keeps those whose touching links' contacts have Q1 > 0 at that friction (GraspSet.closure_q1,
+    the same Q1 validation's metric computes at that friction)."""
+    from dgn_warp.filter import FilterConfig
+    from dgn_warp.pipeline.validator import with_q1
+
+    obj = load_object("bottle", scale=0.1)
+    cfg = SynthesisConfig(num_grasps=16, seed=5, annealing=AnnealingConfig(steps=1500))
+    plain = synthesize(shadow, obj, cfg, device="cpu", progress=False).grasps
+    closed = synthesize(shadow, obj, cfg.replace(filter=FilterConfig(closure_friction=0.5)), device="cpu",
+                        progress=False).grasps
+    np.testing.assert_array_equal(closed.joint_positions, plain.joint_positions)
+    assert np.isnan(plain.closure_q1).all()
+    tested = np.isfinite(closed.closure_q1)
+    np.testing.assert_array_equal(tested, plain.passed_filter)
+    assert tested.sum() >= 3
+    np.testing.assert_array_equal(closed.passed_filter, plain.passed_filter & (closed.closure_q1 > 0))
+    q1 = with_q1(shadow, obj, plain, plain.passed_filter, friction=0.5).q1
+    np.testing.assert_allclose(closed.closure_q1[tested], q1[tested], rtol=1e-6)
+    assert (closed.closure_q1[tested] >= 0).all()

@@ -32,11 +32,27 @@ def add_synth_parser(sub) -> None:
                         "(default: grasps_<object>.usda)")
     s.add_argument("--keep", choices=("all", "passed"), default="all",
                    help="write all grasps (flagged) or only those that pass the filter (default: %(default)s)")
+    s.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
+                   help="filter also on force closure: the contacts of every link touching the object must have "
+                        "Q1 > 0 at friction MU, e.g. 0.5 (fewer grasps kept, more of them hold; ~0.3 s per tested "
+                        "grasp on the CPU; default: off, the reference's filter)")
     s.add_argument("--validate", action="store_true",
                    help="also validate the filter-passing grasps in Newton and store the results in the stage")
     s.add_argument("--protocol", choices=PROTOCOLS, default=None,
                    help="with --validate: the validation protocol, as for dgn-warp validate (default: dexgraspnet)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def closure_rows(g, friction) -> list[tuple[str, str]]:
+    """The summary row of the closure test (``--closure-friction``): none when it was off."""
+    import numpy as np
+
+    if friction is None:
+        return []
+    tested = np.isfinite(g.closure_q1)
+    failed = int((tested & ~(g.closure_q1 > 0)).sum())
+    return [(f"closure test (friction {friction:g})",
+             f"{failed} of {int(tested.sum())} grasps passing the other tests have Q1 = 0: not kept")]
 
 
 def cmd_synth(a) -> int:
@@ -45,6 +61,7 @@ def cmd_synth(a) -> int:
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import resolve_device
+    from dgn_warp.filter import FilterConfig
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import load_object
     from dgn_warp.pipeline.synthesizer import Synthesizer
@@ -60,7 +77,8 @@ def cmd_synth(a) -> int:
     obj = load_object(a.object, scale=hand.object_scale if a.scale is None else a.scale)
     t_load = time.perf_counter() - t_start
     cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
-                          annealing=AnnealingConfig(steps=a.steps))
+                          annealing=AnnealingConfig(steps=a.steps),
+                          filter=FilterConfig(closure_friction=a.closure_friction))
     t = time.perf_counter()
     if not kernels_cached(device):
         notice(f"compiling kernels, first run only ({device})")
@@ -94,6 +112,7 @@ def cmd_synth(a) -> int:
         ("device", str(result.device)),
         ("grasps synthesized", f"{len(g)} ({a.steps} steps)"),
         ("passed filter", f"{n_pass} ({100.0 * n_pass / max(len(g), 1):.1f}%)"),
+        *closure_rows(g, a.closure_friction),
         (f"mean E_fc ({which})", f"{float(np.mean(g.terms['E_fc'][sel])):.4f}"),
         (f"mean contact distance ({which})", f"{1000 * float(np.mean(g.contact_distance_max[sel])):.2f} mm (max over contacts)"),
         (f"max penetration ({which})", f"{1000 * float(np.max(g.max_penetration[sel])):.2f} mm"),

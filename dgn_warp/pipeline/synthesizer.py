@@ -18,7 +18,7 @@ import warp as wp
 from dgn_warp.annealing import Annealer, AnnealingConfig
 from dgn_warp.config import SynthesisConfig
 from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm
-from dgn_warp.filter import passes_filter
+from dgn_warp.filter import closure_q1, passes_filter
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
@@ -154,7 +154,12 @@ class Synthesizer:
             # copies: on the CPU .numpy() is a view of buffers the next batch overwrites
             contact_idx.append(opt.contacts.numpy().copy())
             contact_pts.append(energy.contact_pos.numpy().copy())
-            results.append(grasps_from_poses(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen))
+            batch_grasps = grasps_from_poses(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen)
+            if config.filter.closure_friction is not None:  # FilterConfig.closure_friction: after the other tests
+                batch_grasps.closure_q1 = closure_q1(hand, self.obj, batch_grasps, passed,
+                                                     config.filter.closure_friction)
+                batch_grasps.passed_filter &= batch_grasps.closure_q1 > 0
+            results.append(batch_grasps)
             t_eval += time.perf_counter() - t
         setup, self._setup_seconds = self._setup_seconds, 0.0
         return SynthesisResult(grasps=GraspSet.concatenate(results),
