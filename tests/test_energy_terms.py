@@ -120,7 +120,7 @@ def test_the_filter_reads_each_terms_threshold():
     terms = {k: np.zeros(n, np.float32) for k in ENERGY_TERMS}
     terms["E_fc"][:] = [0.0, 0.1, 0.3, np.nan]
     cd, pen = np.zeros(n, np.float32), np.zeros(n, np.float32)
-    assert filter_terms() == ("contact distance", "penetration", "E_fc", "E_spen", "E_joints")
+    assert filter_terms() == ("contact distance", "penetration", "E_fc", "E_spen", "E_joints", "closure")
     np.testing.assert_array_equal(passes_filter(terms, cd, pen), [True, True, False, False])
     strict = tuple(ForceClosure(filter_max=0.05) if t.name == "E_fc" else t for t in DEFAULT_TERMS)
     np.testing.assert_array_equal(passes_filter(terms, cd, pen, energy_terms=strict), [True, False, False, False])
