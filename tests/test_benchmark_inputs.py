@@ -67,9 +67,10 @@ def test_hands_benchmark_pools_its_seeds_with_an_interval():
         k, h = kept[label], strict[label]
         assert k["all"] == k["0"] + k["1"], p.stdout
         assert h["all"] == h["0"] + h["1"]
-        assert float(rows["all"][5]) == pytest.approx(100 * k["all"] / 16, abs=0.05)
+        # printed to one decimal: 31.25 prints as 31.2, 0.05 off
+        assert float(rows["all"][5]) == pytest.approx(100 * k["all"] / 16, abs=0.0501)
         if k["all"]:
-            assert float(rows["all"][7]) == pytest.approx(100 * h["all"] / k["all"], abs=0.05)
+            assert float(rows["all"][7]) == pytest.approx(100 * h["all"] / k["all"], abs=0.0501)
             lo, hi = success_interval(h["all"], k["all"])
             assert rows["all"][8] == f"{100 * lo:.0f}-{100 * hi:.0f}"
     assert kept["reference"]["all"] > 0, p.stdout
