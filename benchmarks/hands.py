@@ -27,7 +27,7 @@ listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight
 ``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields of those
 names (``friction`` off by default: the reference's E_fc). ``--closure-friction MU`` prints, under each row (filter
 "reference"), the same grasps under the filter with ``FilterConfig(closure_friction=MU)`` (filter "closure@MU"): the
-kept grasps whose touching links' contacts have Q1 = 0 at friction MU are dropped (``dgn_warp.filter.closure_q1``,
+kept grasps whose touching links' contacts have Q1 = 0 at friction MU are dropped (``dgn_warp.contacts.closure_q1``,
 the function the synthesizer calls), their validation outcomes read from the one validation of the reference's kept
 grasps (each world is simulated on its own), and the test's time added to "synth s".
 """
@@ -88,7 +88,8 @@ def main() -> None:
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import init_warp
     from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
-    from dgn_warp.filter import FilterConfig, closure_q1
+    from dgn_warp.contacts import closure_q1
+    from dgn_warp.filter import FilterConfig
     from dgn_warp.validation import ValidationConfig
     from dgn_warp.errors import InputError
     from dgn_warp.hands import builtin_hands, load_hand

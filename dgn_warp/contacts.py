@@ -175,3 +175,14 @@ def grasp_q1(hand, grasps, obj, *, mu: float = 1.0, threshold: float = 0.001,
     contacts = grasp_contacts(hand, grasps, obj, threshold=threshold, samples_per_link=samples_per_link)
     return np.array([q1_epsilon(p, n, mu=mu, torque_length=torque_length) for p, n, _ in contacts],
                     dtype=np.float32)
+
+
+def closure_q1(hand, obj, grasps, which, friction: float) -> np.ndarray:
+    """The filter's closure test (``FilterConfig.closure_friction``): (N,) float32, Q1 at ``friction`` of the
+    contacts of the links touching ``obj`` (within 1 mm, as validation's pre-squeeze), for the grasps ``which`` (an
+    (N,) mask) selects; NaN for the others. Torques are normalized by the object's radius (:func:`grasp_q1`)."""
+    out = np.full(len(grasps), np.nan, dtype=np.float32)
+    idx = np.flatnonzero(np.asarray(which, dtype=bool))
+    if len(idx):
+        out[idx] = grasp_q1(hand, grasps.subset(idx), obj, mu=friction)
+    return out

@@ -3,7 +3,7 @@
 A grasp passes when its geometric quantities are within :class:`FilterConfig` and every energy term with a
 threshold (``filter_max`` of :mod:`dgn_warp.energy_terms`) is at or below it, and, with
 ``FilterConfig.closure_friction`` set, when the contacts of all the links touching the object are in force closure
-at that friction (:func:`closure_q1` > 0; off by default, as the reference).
+at that friction (:func:`dgn_warp.contacts.closure_q1` > 0; off by default, as the reference).
 """
 
 from __future__ import annotations
@@ -53,18 +53,6 @@ def filter_terms(terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> tuple[str, ..
     return ("contact distance", "penetration", *(t.name for t in terms if t.filter_max is not None), CLOSURE)
 
 
-def closure_q1(hand, obj, grasps, which, friction: float) -> np.ndarray:
-    """(N,) float32: Q1 at ``friction`` of the contacts of the links touching ``obj`` (within 1 mm, as validation's
-    pre-squeeze), for the grasps ``which`` (an (N,) mask) selects; NaN for the others. Torques are normalized by
-    the object's radius (:func:`dgn_warp.contacts.grasp_q1`)."""
-    from dgn_warp.contacts import grasp_q1
-
-    out = np.full(len(grasps), np.nan, dtype=np.float32)
-    idx = np.flatnonzero(np.asarray(which, dtype=bool))
-    if len(idx):
-        out[idx] = grasp_q1(hand, grasps.subset(idx), obj, mu=friction)
-    return out
-
 
 
 def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,
@@ -77,7 +65,7 @@ def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.
     ``terms`` maps energy term names to (N,) values, the distances are (N,) [m]. A grasp can fail several terms. A
     NaN value fails its own term (a NaN compares False), so a grasp passes the filter exactly when no entry is
     True. ``closure`` is ``GraspSet.closure_q1``: the closure test fails where it ran (finite) and found Q1 = 0;
-    it runs only on grasps that pass every other test, so they fail it alone.
+    it runs only on grasps that pass every other test, so they fail it alone. Its entry is there only when it ran.
     """
     cd = np.asarray(contact_distance_max, dtype=np.float64)
     pen = np.asarray(penetration, dtype=np.float64)
@@ -87,8 +75,9 @@ def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.
     for t in energy_terms:
         if t.filter_max is not None:
             out[t.name] = ~(np.asarray(terms[t.name], dtype=np.float64) <= t.filter_max)
-    q = np.full(len(cd), np.nan) if closure is None else np.asarray(closure, dtype=np.float64)
-    out[CLOSURE] = np.isfinite(q) & ~(q > 0)
+    q = None if closure is None else np.asarray(closure, dtype=np.float64)
+    if q is not None and np.isfinite(q).any():  # the closure test ran: an entry only then
+        out[CLOSURE] = np.isfinite(q) & ~(q > 0)
     return out
 
 

@@ -248,15 +248,13 @@ class FailureBreakdown:
 
 def failure_breakdown(grasps, filter_config=None) -> FailureBreakdown:
     """The :class:`FailureBreakdown` of a GraspSet under ``filter_config`` (default ``FilterConfig()``)."""
-    from dgn_warp.filter import CLOSURE, FilterConfig, filter_term_failures
+    from dgn_warp.filter import FilterConfig, filter_term_failures
     from dgn_warp.grasps import DIRECTION_NOT_RUN, DIRECTION_STEADY, DIRECTION_TOUCHING
 
     config = FilterConfig() if filter_config is None else filter_config
     failed = ~np.asarray(grasps.passed_filter, dtype=bool)
     per_term = filter_term_failures(grasps.terms, grasps.contact_distance_max, grasps.max_penetration, config,
                                     closure=grasps.closure_q1)
-    if not np.isfinite(np.asarray(grasps.closure_q1, dtype=np.float64)).any():
-        del per_term[CLOSURE]  # the closure test never ran: nothing to report about it
     if failed.any() and per_term["not evaluated"][failed].all():
         terms = {"not evaluated": int(failed.sum())}  # nothing else can be said about never-evaluated grasps
     else:

@@ -18,7 +18,7 @@ import warp as wp
 from dgn_warp.annealing import Annealer, AnnealingConfig
 from dgn_warp.config import SynthesisConfig
 from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm
-from dgn_warp.filter import closure_q1, passes_filter
+from dgn_warp.filter import passes_filter
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.grasps import GraspSet
 from dgn_warp.hand_arrays import HandArrays
@@ -156,6 +156,8 @@ class Synthesizer:
             contact_pts.append(energy.contact_pos.numpy().copy())
             batch_grasps = grasps_from_poses(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen)
             if config.filter.closure_friction is not None:  # FilterConfig.closure_friction: after the other tests
+                from dgn_warp.contacts import closure_q1  # trimesh's queries: loaded only when asked for
+
                 batch_grasps.closure_q1 = closure_q1(hand, self.obj, batch_grasps, passed,
                                                      config.filter.closure_friction)
                 batch_grasps.passed_filter &= batch_grasps.closure_q1 > 0
