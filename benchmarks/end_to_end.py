@@ -1,6 +1,6 @@
 """End to end: object -> synthesized, filtered and Newton-validated grasps, timed per stage.
 
-    python benchmarks/end_to_end.py --device cuda --num 16384 --steps 3000
+    python benchmarks/end_to_end.py --device cuda --num 16384 --steps 6000 --no-q1
     python benchmarks/end_to_end.py --device cpu --num 64 --steps 3000 --objects mug,bottle
 
 The pipeline as the CLI runs it (``dgn_warp.pipeline``: Synthesizer, then Validator with Q1). Prints one table,
@@ -9,7 +9,8 @@ one row per object: batch size; grasp-steps/s; synthesis s; filter %; validation
 validation per second of synthesis + filter + validation + Q1); strict and paper success % of the filter-passing
 grasps; mean Q1 of the strict successes; peak GPU memory; device bytes per grasp. The cold kernel compile is timed
 separately (first, before any row), so the rows measure warm runs. Validation runs on the filter-passing grasps
-only, as the pipeline does.
+only, as the pipeline does. ``--no-q1`` leaves Q1 out (0 s, and nan for its mean): Q1 runs on the host per
+validated grasp (``benchmarks/q1_cost.py``), so on a GPU it would otherwise take most of a large row.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ def main() -> None:
     ap.add_argument("--batch-size", type=positive_int, default=None)
     ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--no-validate", action="store_true")
+    ap.add_argument("--no-q1", action="store_true",
+                    help="skip Q1 (computed on the host per validated grasp, which dominates a large CUDA run)")
     ap.add_argument("--max-validate", type=positive_int, default=None, help="validate at most this many passing grasps")
     ap.add_argument("--worlds-per-batch", type=positive_int, default=None,
                     help="validation worlds per Newton model (default: ValidationConfig's)")
@@ -87,15 +90,15 @@ def main() -> None:
         world_steps = float("nan")
         if not a.no_validate and len(passed):
             t1 = time.perf_counter()
-            checked = Validator(hand, obj, vcfg, device=device).validate(g, mask=np.isin(np.arange(len(g)), passed),
-                                                                         progress=False)
+            validator = Validator(hand, obj, vcfg, device=device, q1_friction=None if a.no_q1 else 1.0)
+            checked = validator.validate(g, mask=np.isin(np.arange(len(g)), passed), progress=False)
             val_s = time.perf_counter() - t1 - checked.timings["q1"]  # Q1 is its own column
             q1_s = checked.timings["q1"]
             v = checked.grasps
             n_valid = int(v.sim_success_strict[passed].sum())
             strict = 100.0 * n_valid / len(passed)
             paper = 100.0 * float(v.sim_success[passed].mean())
-            if n_valid:
+            if n_valid and not a.no_q1:
                 q1_strict = float(np.mean(v.q1[passed][v.sim_success_strict[passed]]))
             # simulated (grasp, direction) worlds x solver substeps each; penetrating grasps are not simulated
             n_sim = int(checked.simulated.sum())

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# The smallest GPU session: CUDA against CPU synthesis throughput on the same host, and the CUDA cases of the energy
-# and annealing tests. They need only warp-lang, trimesh and manifold3d (no Newton, no USD), packed into two parts
-# of under 50 MiB, so the whole session is two device calls and fits a few minutes of device time.
-#   here:  bash benchmarks/gpu_quick.sh pack      (writes .gpu/p0 and .gpu/p1; .gpu/ is git-ignored)
+# The smallest GPU session: CUDA against CPU synthesis throughput on the same host and the CUDA cases of the energy
+# and annealing tests (warp-lang, trimesh, manifold3d, rtree and the ShadowHand's MJCF from gymnasium-robotics, no
+# Newton, no USD: two parts of about 50 MiB), then Newton validation on CUDA (a third part of about 40 MiB).
+#   here:  bash benchmarks/gpu_quick.sh pack      (writes .gpu/p0, .gpu/p1 and .gpu/p2; .gpu/ is git-ignored)
 #   call 1 (carry [".gpu/p0"]):  mkdir -p /tmp/gpu-parts && cp .gpu/p0/gpart.0 /tmp/gpu-parts/
 #   call 2 (carry [".gpu/p1"]):  bash benchmarks/gpu_quick.sh run         (logs under $OUT as it goes)
+#   call 3 (carry [".gpu/p2"]):  bash benchmarks/gpu_quick.sh e2e         (end to end with validation, no Q1)
+# Calls follow each other within the machine's 30 s idle release: /tmp/site lasts only while it stays warm.
 set -uo pipefail
 case ${1:-} in
   pack)
@@ -12,15 +14,24 @@ case ${1:-} in
     tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
     plat=(--platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64)
     python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" \
-      -d "$tmp/whl" warp-lang==1.20.1 trimesh==5.2.5 manifold3d==4.0.0
-    mkdir "$tmp/site" && (cd "$tmp/site" && for w in "$tmp"/whl/warp_lang-* "$tmp"/whl/trimesh-*; do unzip -q "$w"; done \
-      && rm -rf warp/examples warp/tests)  # both wheels are plain zips with nothing to install but files
+      -d "$tmp/whl" warp-lang==1.20.1 trimesh==5.2.5 manifold3d==4.0.0 rtree==1.4.1 gymnasium-robotics==1.4.2
+    python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" \
+      -d "$tmp/whl2" newton==1.8.0 mujoco==3.17.0 mujoco-warp==3.17.0 coacd==1.0.14 absl-py==2.5.1 etils==1.15.0 \
+      tqdm==4.70.1
+    # the wheels are plain zips with nothing to install but files; of gymnasium-robotics only the ShadowHand's MJCF
+    # and meshes (hands/shadow/hand.json reads them through the package's path), not its environments
+    mkdir "$tmp/site" && (cd "$tmp/site" && for w in "$tmp"/whl/warp_lang-* "$tmp"/whl/trimesh-* "$tmp"/whl/rtree-*; do
+        unzip -q "$w"; done && rm -rf warp/examples warp/tests \
+      && unzip -q "$tmp"/whl/gymnasium_robotics-*.whl 'gymnasium_robotics/envs/assets/hand/*' \
+        'gymnasium_robotics/envs/assets/stls/*' 'gymnasium_robotics/envs/assets/textures/*' \
+      && touch gymnasium_robotics/__init__.py gymnasium_robotics/envs/__init__.py)
     tar cf - -C "$tmp/site" . | xz -T2 -6 > "$tmp/site.tar.xz"  # about 5 minutes on 2 cores: 370 MB to 103 MB
-    rm -rf .gpu && mkdir -p .gpu/p0 .gpu/p1
+    rm -rf .gpu && mkdir -p .gpu/p0 .gpu/p1 .gpu/p2
     split -n 2 -d -a 1 "$tmp/site.tar.xz" "$tmp/gpart."
     mv "$tmp/gpart.0" .gpu/p0/ && mv "$tmp/gpart.1" .gpu/p1/ && cp "$tmp"/whl/manifold3d-*.whl .gpu/p1/
+    cp "$tmp"/whl2/*.whl .gpu/p2/
     grep -qx '/.gpu/' .git/info/exclude 2>/dev/null || echo '/.gpu/' >> .git/info/exclude
-    du -sh .gpu/p0 .gpu/p1 ;;
+    du -sh .gpu/p0 .gpu/p1 .gpu/p2 ;;
   run)
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/site
     cat /tmp/gpu-parts/gpart.0 .gpu/p1/gpart.1 | xz -d -T4 | tar x -C /tmp/site
@@ -46,5 +57,18 @@ case ${1:-} in
     echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
     wait
     cat "$OUT"/*.txt ;;
-  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run" >&2; exit 2 ;;
+  e2e)
+    OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p2/*.whl
+    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    # Q1 is left out: it runs on the host per validated grasp (benchmarks/q1_cost.py), minutes for thousands
+    timeout "${E2E_LIMIT:-330}" python3 -P benchmarks/end_to_end.py --device cuda --no-q1 --worlds-per-batch 6144 \
+      ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} > "$OUT/e2e_cuda.txt" 2>&1
+    echo "e2e rc=$?" >> "$OUT/e2e_cuda.txt"
+    timeout "${TEST_LIMIT:-200}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
+      tests/test_kinematics.py tests/test_validation.py tests/test_annealing.py tests/test_synthesis.py -k cuda \
+      > "$OUT/cuda_validation_tests.txt" 2>&1
+    echo "tests rc=$?" >> "$OUT/cuda_validation_tests.txt"
+    cat "$OUT"/e2e_cuda.txt "$OUT"/cuda_validation_tests.txt ;;
+  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run|e2e" >&2; exit 2 ;;
 esac

@@ -27,9 +27,10 @@ listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight
 ``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields of those
 names (``friction`` off by default: the reference's E_fc). ``--closure-friction MU`` prints, under each row (filter
 "reference"), the same grasps under the filter with ``FilterConfig(closure_friction=MU)`` (filter "closure@MU"): the
-kept grasps whose touching links' contacts have Q1 = 0 at friction MU are dropped (``dgn_warp.contacts.closure_q1``,
+kept grasps whose touching links' contacts have Q1 = 0 at friction MU are dropped (``dgn_warp.contacts.selected_q1``,
 the function the synthesizer calls), their validation outcomes read from the one validation of the reference's kept
-grasps (each world is simulated on its own), and the test's time added to "synth s".
+grasps (each world is simulated on its own), and the test's time added to "synth s". So a closure row's "valid s"
+is that one validation's time, the reference row's, not the time its own smaller set would take.
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ def main() -> None:
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import init_warp
     from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure, Penetration
-    from dgn_warp.contacts import closure_q1
+    from dgn_warp.contacts import selected_q1
     from dgn_warp.filter import FilterConfig
     from dgn_warp.validation import ValidationConfig
     from dgn_warp.errors import InputError
@@ -168,7 +169,7 @@ def main() -> None:
                 sets = {"reference": (kept, t_synth)}
                 if a.closure_friction is not None:
                     t = time.perf_counter()
-                    closed = kept & (closure_q1(hand, obj, g, kept, a.closure_friction) > 0)
+                    closed = kept & (selected_q1(hand, obj, g, kept, a.closure_friction) > 0)
                     sets[labels[1]] = (closed, t_synth + time.perf_counter() - t)
                 for label, (sel, t_s) in sets.items():
                     strict = g.sim_success_strict & sel

@@ -6,7 +6,8 @@ A contact is found per link, not per candidate point: every link's collision sur
 a short refinement (see :func:`grasp_contacts`) is the link's contact if it lies no more than ``threshold``
 outside the surface. The contact point is the closest point on the object's surface, the normal the negated face
 normal there, so it points into the object: the direction of the force the link can push with. At most one contact
-per link.
+per link. The many signed distances run in Warp (:class:`dgn_warp.mesh_query.MeshQuery`), the few closest points
+in trimesh.
 All positions in the object frame (= world frame of the GraspSet), metres.
 """
 
@@ -88,7 +89,7 @@ def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_l
     """Per grasp: contact points (K, 3) [m], inward unit normals (K, 3) and link ids (K,) int32.
 
     ``obj`` is the :class:`~dgn_warp.objects.ObjectAsset` the grasps are on (object frame = grasp world frame;
-    watertight, for trimesh's inside test); ``threshold`` [m] is how far outside the surface a link may be and
+    watertight for the face-normal sign test, else the winding number decides inside); ``threshold`` [m] is how far outside the surface a link may be and
     still be in contact.
 
     Each link's candidate point is the best of (largest signed distance to the object, positive inside):
@@ -99,13 +100,16 @@ def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_l
     """
     from trimesh.proximity import ProximityQuery
 
+    from dgn_warp.mesh_query import MeshQuery
+
     local, link_of = link_surface_samples(hand, samples_per_link)
     b_centre, b_radius = _link_bounds(hand, local, link_of)
     object_mesh = obj.trimesh
-    pq = ProximityQuery(object_mesh)
+    pq = ProximityQuery(object_mesh)  # the few closest points and their faces
+    sdq = MeshQuery(object_mesh.vertices, object_mesh.faces)  # the many signed distances, in Warp
+    face_normals = np.asarray(object_mesh.face_normals)
     verts = np.asarray(object_mesh.vertices, dtype=np.float64)
     lo, hi = verts.min(axis=0), verts.max(axis=0)
-    face_normals = np.asarray(object_mesh.face_normals)
     out = []
     for i in range(len(grasps)):
         R0, p0 = grasp_root_pose(grasps, i)
@@ -126,7 +130,7 @@ def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_l
             inbox = np.all((world >= lo - pad) & (world <= hi + pad), axis=1)
             m, world = m[inbox], world[inbox]
             if len(m):
-                d = pq.signed_distance(world)  # positive inside
+                d = sdq.signed_distance(world)  # positive inside
                 np.maximum.at(best_d, link_of[m], d)
                 hit = d >= best_d[link_of[m]]
                 best_x[link_of[m][hit]] = world[hit]
@@ -142,7 +146,7 @@ def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_l
                 order = np.lexsort((sdf, pair_l))
                 first = order[np.r_[True, pair_l[order][1:] != pair_l[order][:-1]]]
                 x2, l2 = on_link[first], pair_l[first]
-                d2 = pq.signed_distance(x2)
+                d2 = sdq.signed_distance(x2)
                 up = d2 > best_d[l2]
                 best_x[l2[up]], best_d[l2[up]] = x2[up], d2[up]
             # 3. alternating projection for links just outside
@@ -150,7 +154,7 @@ def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_l
             for _ in range(2 if len(ref) else 0):
                 on_obj = np.asarray(pq.on_surface(best_x[ref])[0])
                 _, x3 = _link_sdf(hand, ref, on_obj, R, p)
-                d3 = pq.signed_distance(x3)
+                d3 = sdq.signed_distance(x3)
                 up = d3 > best_d[ref]
                 best_x[ref[up]], best_d[ref[up]] = x3[up], d3[up]
         keep = np.flatnonzero(best_d >= -threshold)
@@ -177,12 +181,13 @@ def grasp_q1(hand, grasps, obj, *, mu: float = 1.0, threshold: float = 0.001,
                     dtype=np.float32)
 
 
-def closure_q1(hand, obj, grasps, which, friction: float) -> np.ndarray:
-    """The filter's closure test (``FilterConfig.closure_friction``): (N,) float32, Q1 at ``friction`` of the
-    contacts of the links touching ``obj`` (within 1 mm, as validation's pre-squeeze), for the grasps ``which`` (an
-    (N,) mask) selects; NaN for the others. Torques are normalized by the object's radius (:func:`grasp_q1`)."""
+def selected_q1(hand, obj, grasps, which, friction: float) -> np.ndarray:
+    """(N,) float32: Q1 at ``friction`` of the contacts of the links touching ``obj`` (within 1 mm, as validation's
+    pre-squeeze) for the grasps ``which`` selects (an (N,) mask or indices), NaN for the others; torques are
+    normalized by the object's radius (:func:`grasp_q1`). The one entry point of both the filter's closure test
+    (``FilterConfig.closure_friction``) and the pipeline's Q1 (:func:`dgn_warp.pipeline.validator.with_q1`)."""
     out = np.full(len(grasps), np.nan, dtype=np.float32)
-    idx = np.flatnonzero(np.asarray(which, dtype=bool))
+    idx = np.arange(len(grasps))[np.asarray(which)] if len(grasps) else np.zeros(0, np.int64)
     if len(idx):
         out[idx] = grasp_q1(hand, grasps.subset(idx), obj, mu=friction)
     return out

@@ -3,7 +3,7 @@
 A grasp passes when its geometric quantities are within :class:`FilterConfig` and every energy term with a
 threshold (``filter_max`` of :mod:`dgn_warp.energy_terms`) is at or below it, and, with
 ``FilterConfig.closure_friction`` set, when the contacts of all the links touching the object are in force closure
-at that friction (:func:`dgn_warp.contacts.closure_q1` > 0; off by default, as the reference).
+at that friction (:func:`dgn_warp.contacts.selected_q1` > 0; off by default, as the reference).
 """
 
 from __future__ import annotations
@@ -51,8 +51,6 @@ def filter_terms(terms: tuple[EnergyTerm, ...] = DEFAULT_TERMS) -> tuple[str, ..
     """The filter's terms, in the order reports list them: the two geometric ones, the energy terms that have a
     threshold, then the closure test (counted only where it ran)."""
     return ("contact distance", "penetration", *(t.name for t in terms if t.filter_max is not None), CLOSURE)
-
-
 
 
 def filter_term_failures(terms: dict[str, np.ndarray], contact_distance_max: np.ndarray, penetration: np.ndarray,

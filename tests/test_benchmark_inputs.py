@@ -27,6 +27,8 @@ CASES = [
     ("hands.py", ["--closure-friction", "-1"], "--closure-friction"),
     ("end_to_end.py", ["--device", "tpu"], "--device"),
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),
+    ("q1_cost.py", ["--num", "0"], "--num"),
+    ("q1_cost.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
     ("synthesis_throughput.py", ["--batches", "8,0"], "--batches"),
     ("synthesis_throughput.py", ["--object", "no_such_object"], "no_such_object"),
@@ -77,3 +79,19 @@ def test_hands_benchmark_pools_its_seeds_with_an_interval():
     for s in ("0", "1"):  # the closure test only drops grasps, and never turns a lost one into a held one
         assert kept["closure@0.5"][s] <= kept["reference"][s]
         assert strict["closure@0.5"][s] <= strict["reference"][s]
+
+
+def test_end_to_end_without_q1_validates_and_leaves_q1_out():
+    """`end_to_end.py --no-q1`: the row validates (a strict %) but spends no time on Q1 and reports no mean Q1."""
+    p = subprocess.run([sys.executable, str(BENCHMARKS / "end_to_end.py"), "--num", "8", "--steps", "1500",
+                        "--no-q1"], capture_output=True, text=True, timeout=900, env=dict(os.environ))
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.split()[:1] == ["object"])
+    names = ["object", "batch", "grasp-steps/s", "synth s", "filter %", "valid. s", "Q1 s", "world-steps/s",
+             "validated/s", "strict %", "paper %", "Q1 strict", "peak GPU MB", "B/grasp"]
+    row = dict(zip(names, lines[head + 1].split()))
+    assert row["object"] == "mug" and row["batch"] == "8"
+    assert float(row["Q1 s"]) == 0.0 and row["Q1 strict"] == "nan"
+    assert float(row["filter %"]) > 0 and float(row["valid. s"]) > 0  # seed 0 keeps 1 of 8 at 1500 steps
+    assert 0.0 <= float(row["strict %"]) <= 100.0

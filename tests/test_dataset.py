@@ -332,3 +332,31 @@ def test_eval_and_convert_take_a_dataset_folder(reference, tmp_path, capsys):
     rc = cli_main(["convert", stage, str(tmp_path / "g.npy"), "--to", "dexgraspnet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--to" in err[0] and not (tmp_path / "g.npy").exists()
+
+
+def test_the_closure_test_runs_in_every_job_is_recorded_and_must_match_on_resume(tmp_path, capsys):
+    """`dataset --closure-friction 0.5`: each job's filter runs the closure test (its stage keeps exactly the grasps
+    passing the other tests with Q1 > 0), the records carry the friction, and resuming the folder with another
+    friction, or with the test off, is refused in one line naming closure_friction."""
+    from dgn_warp.stages import read_grasp_stage
+
+    out = str(tmp_path / "closure")
+    # the built-in box: at 16 x 1500 steps a few grasps pass the other tests (tests/test_synthesis.py)
+    settings = ["--scales", "0.1", "--grasps", "16", "--steps", "1500", "--seed", "5", "--quiet"]
+    rc = cli_main(["dataset", "box", "--out", out, *settings, "--closure-friction", "0.5"])
+    assert rc == 0, capsys.readouterr().err
+    records = dataset_records.read_records(out)
+    assert [r["settings"]["closure_friction"] for r in records.values()] == [0.5]
+    g = read_grasp_stage(os.path.join(out, records["box_scale0.1"]["stage"])).grasps
+    tested = np.isfinite(g.closure_q1)
+    assert tested.any(), "no grasp passed the other tests: the closure test did not run"
+    np.testing.assert_array_equal(g.passed_filter, tested & (g.closure_q1 > 0))
+    for extra in (["--closure-friction", "0.6"], []):
+        rc = cli_main(["dataset", "box", "--out", out, *settings, *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "closure_friction" in err[0], err
+
+
+def test_closure_friction_is_checked_before_any_run():
+    with pytest.raises(ValueError, match="closure_friction"):
+        dataset_config.DatasetConfig(closure_friction=0.0)

@@ -39,13 +39,16 @@ def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device)
     obj = load_object(name, scale=0.1)
     # This test checks the geometry of the kept grasps, not the pass rate (benchmarks/synthesis_quality.py does):
     # at ~15-20 % per grasp, 16 grasps keep 3 or more for some seeds only. Seed 5 is the first of 1..8 that does
-    # for both objects under the keyed random streams.
-    cfg = SynthesisConfig(num_grasps=16, seed=5, annealing=AnnealingConfig(steps=1500))
+    # for both objects under the keyed random streams. CUDA's float atomics have no fixed order, so its runs leave
+    # the CPU's path and keep other grasps (1 of 16 on the box on an H200); the GPU runs 64 as fast as 16, so
+    # there 64 are drawn, the 16 seed-5 ones among them.
+    n = 16 if device == "cpu" else 64
+    cfg = SynthesisConfig(num_grasps=n, seed=5, annealing=AnnealingConfig(steps=1500))
     result = synthesize(shadow, obj, cfg, device=device, progress=False)
     g = result.grasps
-    assert len(g) == 16
+    assert len(g) == n
     kept = np.flatnonzero(g.passed_filter)
-    assert len(kept) >= 3, f"only {len(kept)} of 16 grasps passed the filter"
+    assert len(kept) >= 3, f"only {len(kept)} of {n} grasps passed the filter"
 
     mesh = trimesh.Trimesh(obj.vertices, obj.faces)
     surface = sample_surface_points(obj, 2000, seed=5)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dgn_warp.cli.common import DEFAULT_NUM, DEFAULT_STEPS, positive_int
+from dgn_warp.cli.common import DEFAULT_NUM, DEFAULT_STEPS, positive_float, positive_int
 
 
 def add_dataset_parser(sub) -> None:
@@ -30,6 +30,8 @@ def add_dataset_parser(sub) -> None:
                    help="worker processes; auto: one per core on cpu, one per visible GPU with --device cuda")
     d.add_argument("--validate", action="store_true", help="validate the filter-passing grasps in Newton")
     d.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json")
+    d.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
+                   help="filter also on force closure, as dgn-warp synth --closure-friction (default: off)")
     d.add_argument("--device", default="cpu", help="cpu, cuda (every visible GPU) or cuda:N")
     d.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the jobs as Ray tasks: auto (the running cluster), local (start one here) or an "
@@ -47,7 +49,8 @@ def cmd_dataset(a) -> int:
     given = getattr(a, "scales", None)
     scales = None if given is None else parse_scales(given)  # None: sized for the hand (DatasetConfig.scales)
     config = DatasetConfig(scales=scales, grasps=a.grasps, steps=a.steps, seed=a.seed,
-                           batch_size=a.batch_size, validate=a.validate, hand=a.hand)
+                           batch_size=a.batch_size, validate=a.validate, hand=a.hand,
+                           closure_friction=a.closure_friction)
     workers = parse_workers(a.workers)
     if workers is None:
         from dgn_warp.devices import resolve_device

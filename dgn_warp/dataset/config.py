@@ -38,6 +38,13 @@ class DatasetConfig:
     batch_size: int | None = None  # grasps optimized together; None: all of a job at once. Results do not change.
     validate: bool = False  # simulate the filter-passing grasps in Newton and store the results
     hand: str = "shadow"  # a built-in hand name or a hand spec .json
+    # the filter's closure test (FilterConfig.closure_friction): keep a grasp only if the contacts of every link
+    # touching the object have Q1 > 0 at this friction coefficient; None: off, the reference's filter
+    closure_friction: float | None = None
+
+    def __post_init__(self):
+        if self.closure_friction is not None and not (0.0 < self.closure_friction < float("inf")):
+            raise ValueError(f"DatasetConfig.closure_friction must be > 0 or None, got {self.closure_friction}")
 
     def object_scales(self) -> tuple[float, ...]:
         """[m] the scales the jobs run at: ``scales``, or when None the hand's (a bad ``hand`` is its InputError).
@@ -56,8 +63,11 @@ class DatasetConfig:
         if hand.endswith(".json") and os.path.isfile(hand):  # a spec file: its content decides the hand
             with open(hand, "rb") as f:
                 hand, spec_hash = os.path.abspath(hand), hashlib.sha256(f.read()).hexdigest()
-        return {"grasps": self.grasps, "steps": self.steps, "seed": self.seed, "validate": self.validate,
-                "hand": hand, "hand_sha256": spec_hash, "dgn_warp_version": __version__}
+        settings = {"grasps": self.grasps, "steps": self.steps, "seed": self.seed, "validate": self.validate,
+                    "hand": hand, "hand_sha256": spec_hash, "dgn_warp_version": __version__}
+        if self.closure_friction is not None:  # recorded only when on, so datasets made without it still resume
+            settings["closure_friction"] = self.closure_friction
+        return settings
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

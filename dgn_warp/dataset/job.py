@@ -72,6 +72,7 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
 
     from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
+    from dgn_warp.filter import FilterConfig
     from dgn_warp.objects import load_object
     from dgn_warp.pipeline.synthesizer import Synthesizer
     from dgn_warp.stages import write_grasp_stage
@@ -80,7 +81,8 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
     compiled_for(device)
     obj = load_object(job.mesh, scale=job.scale)
     cfg = SynthesisConfig(num_grasps=config.grasps, batch_size=config.batch_size, seed=config.seed,
-                          annealing=AnnealingConfig(steps=config.steps))
+                          annealing=AnnealingConfig(steps=config.steps),
+                          filter=FilterConfig(closure_friction=config.closure_friction))
     t = time.perf_counter()
     result = Synthesizer(hand, obj, cfg, device=wp.get_device(device), code=job.object_code).run(progress=False)
     t_synth = time.perf_counter() - t

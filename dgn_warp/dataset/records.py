@@ -52,7 +52,7 @@ def check_settings(out: str, records: dict[str, dict], settings: dict) -> None:
     for what, other in theirs:
         if other != settings:
             other = other if isinstance(other, dict) else {}
-            key = next((k for k in settings if other.get(k) != settings[k]), "settings")
+            key = next((k for k in [*settings, *other] if other.get(k) != settings.get(k)), "settings")
             raise InputError(out, f"holds a dataset made with other settings ({what}: {key} = {other.get(key)!r}, "
                                   f"this run: {settings.get(key)!r}); use another --out")
 

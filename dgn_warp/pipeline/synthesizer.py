@@ -156,10 +156,10 @@ class Synthesizer:
             contact_pts.append(energy.contact_pos.numpy().copy())
             batch_grasps = grasps_from_poses(hand, pose, energy.energy.numpy(), terms, passed, cdist, pen)
             if config.filter.closure_friction is not None:  # FilterConfig.closure_friction: after the other tests
-                from dgn_warp.contacts import closure_q1  # trimesh's queries: loaded only when asked for
+                from dgn_warp.contacts import selected_q1  # trimesh's queries: loaded only when asked for
 
-                batch_grasps.closure_q1 = closure_q1(hand, self.obj, batch_grasps, passed,
-                                                     config.filter.closure_friction)
+                batch_grasps.closure_q1 = selected_q1(hand, self.obj, batch_grasps, passed,
+                                                      config.filter.closure_friction)
                 batch_grasps.passed_filter &= batch_grasps.closure_q1 > 0
             results.append(batch_grasps)
             t_eval += time.perf_counter() - t

@@ -47,13 +47,13 @@ class ValidationResult:
 
 def with_q1(hand: HandModel, obj, grasps: GraspSet, which, *, friction: float = 1.0) -> GraspSet:
     """A copy of ``grasps`` with ``q1`` (Ferrari-Canny epsilon, friction coefficient ``friction``) computed for
-    the grasps ``which`` selects (a mask or indices); the others keep theirs."""
-    from dgn_warp.contacts import grasp_q1
+    the grasps ``which`` selects (a mask or indices, :func:`dgn_warp.contacts.selected_q1`); the others keep
+    theirs."""
+    from dgn_warp.contacts import selected_q1
 
     out = grasps.subset(np.arange(len(grasps)))
     idx = np.arange(len(grasps))[np.asarray(which)] if len(grasps) else np.zeros(0, np.int64)
-    if len(idx):
-        out.q1[idx] = grasp_q1(hand, out.subset(idx), obj, mu=friction)
+    out.q1[idx] = selected_q1(hand, obj, out, idx, friction)[idx]
     return out
 
 
