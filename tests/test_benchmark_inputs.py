@@ -83,7 +83,7 @@ def test_hands_benchmark_pools_its_seeds_with_an_interval():
 
 def test_end_to_end_without_q1_validates_and_leaves_q1_out():
     """`end_to_end.py --no-q1`: the row validates (a strict %) but spends no time on Q1 and reports no mean Q1."""
-    p = subprocess.run([sys.executable, str(BENCHMARKS / "end_to_end.py"), "--num", "8", "--steps", "1500",
+    p = subprocess.run([sys.executable, str(BENCHMARKS / "end_to_end.py"), "--num", "16", "--steps", "3000",
                         "--no-q1"], capture_output=True, text=True, timeout=900, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
     lines = p.stdout.splitlines()
@@ -91,7 +91,8 @@ def test_end_to_end_without_q1_validates_and_leaves_q1_out():
     names = ["object", "batch", "grasp-steps/s", "synth s", "filter %", "valid. s", "Q1 s", "world-steps/s",
              "validated/s", "strict %", "paper %", "Q1 strict", "peak GPU MB", "B/grasp"]
     row = dict(zip(names, lines[head + 1].split()))
-    assert row["object"] == "mug" and row["batch"] == "8"
+    assert row["object"] == "mug" and row["batch"] == "16"
     assert float(row["Q1 s"]) == 0.0 and row["Q1 strict"] == "nan"
-    assert float(row["filter %"]) > 0 and float(row["valid. s"]) > 0  # seed 0 keeps 1 of 8 at 1500 steps
+    # seed 0 keeps 9 of 16 (6 of 16 at the lower bounds of .ci/lower-bounds.txt, whose runs take other paths)
+    assert float(row["filter %"]) > 0 and float(row["valid. s"]) > 0
     assert 0.0 <= float(row["strict %"]) <= 100.0
