@@ -89,8 +89,8 @@ def grasp_contacts(hand, grasps, obj, *, threshold: float = 0.001, samples_per_l
     """Per grasp: contact points (K, 3) [m], inward unit normals (K, 3) and link ids (K,) int32.
 
     ``obj`` is the :class:`~dgn_warp.objects.ObjectAsset` the grasps are on (object frame = grasp world frame;
-    watertight for the face-normal sign test, else the winding number decides inside); ``threshold`` [m] is how far outside the surface a link may be and
-    still be in contact.
+    inside is decided by the winding number, so small holes do no harm); ``threshold`` [m] is how far outside the
+    surface a link may be and still be in contact.
 
     Each link's candidate point is the best of (largest signed distance to the object, positive inside):
     its surface samples; the point of its primitives nearest to the object's vertices (the samples are about a

@@ -40,7 +40,7 @@ class FilterConfig:
     # validation squeezes, not only the n sampled contacts) to be in force closure with this friction: Ferrari-Canny
     # Q1 > 0 (GraspSet.closure_q1). The sampled contacts' E_fc does not tell held from lost grasps; this Q1 does
     # (at 0.5, over seven ShadowHand shapes: 76 of 117 kept, 43 of the 46 that hold; benchmarks/RESULTS.md, "Which
-    # kept grasps hold: the closure test"). It costs ~0.3 s per tested grasp on the CPU (trimesh's contact search).
+    # kept grasps hold: the closure test"). It costs 20-50 ms per tested grasp on the host (benchmarks/q1_cost.py).
     closure_friction: float | None = checked(None, POSITIVE_OR_NONE)
 
     def __post_init__(self):

@@ -34,8 +34,8 @@ def add_synth_parser(sub) -> None:
                    help="write all grasps (flagged) or only those that pass the filter (default: %(default)s)")
     s.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
                    help="filter also on force closure: the contacts of every link touching the object must have "
-                        "Q1 > 0 at friction MU, e.g. 0.5 (fewer grasps kept, more of them hold; ~0.3 s per tested "
-                        "grasp on the CPU; default: off, the reference's filter)")
+                        "Q1 > 0 at friction MU, e.g. 0.5 (fewer grasps kept, more of them hold; 20-50 ms per tested "
+                        "grasp on the host; default: off, the reference's filter)")
     s.add_argument("--validate", action="store_true",
                    help="also validate the filter-passing grasps in Newton and store the results in the stage")
     s.add_argument("--protocol", choices=PROTOCOLS, default=None,
