@@ -1,6 +1,7 @@
 """What a dataset run computes (DatasetConfig), how it runs (RunnerConfig), and its unit of work (Job).
 
-Standard library only, so the CLI's parser can read the default scales cheaply.
+Standard library only (with dgn_warp.field_ranges, itself standard library only), so the CLI's parser can read the
+default scales cheaply.
 """
 
 from __future__ import annotations
@@ -9,6 +10,8 @@ import dataclasses
 import enum
 import hashlib
 import os
+
+from dgn_warp.field_ranges import POSITIVE_OR_NONE, check_fields, checked
 
 DEXGRASPNET_SCALES = (0.06, 0.08, 0.1, 0.12, 0.15)  # [m] the reference dataset's object scales
 
@@ -40,11 +43,10 @@ class DatasetConfig:
     hand: str = "shadow"  # a built-in hand name or a hand spec .json
     # the filter's closure test (FilterConfig.closure_friction): keep a grasp only if the contacts of every link
     # touching the object have Q1 > 0 at this friction coefficient; None: off, the reference's filter
-    closure_friction: float | None = None
+    closure_friction: float | None = checked(None, POSITIVE_OR_NONE)
 
     def __post_init__(self):
-        if self.closure_friction is not None and not (0.0 < self.closure_friction < float("inf")):
-            raise ValueError(f"DatasetConfig.closure_friction must be > 0 or None, got {self.closure_friction}")
+        check_fields(self)
 
     def object_scales(self) -> tuple[float, ...]:
         """[m] the scales the jobs run at: ``scales``, or when None the hand's (a bad ``hand`` is its InputError).
