@@ -3,9 +3,10 @@
     python benchmarks/floor.py --measured 2.1e6 --peak-tflops 67 --bandwidth-tbs 3.35   # an H100 SXM
 
 Counts are analytic, from the hand description and the problem sizes (2000 object points, the hand's primitives,
-spheres and sphere pairs), with the fraction of (point, primitive) pairs that pass the bounding-sphere test taken
-as a parameter (measure it with --near-fraction; 0.15 is typical once hands reach the object). Mesh BVH queries are
-counted as a fixed cost per query (node visits x flops per visit), which makes them a lower bound. The floor is
+spheres and sphere pairs), with the fraction of (point, primitive) pairs inside the primitive's bounding sphere
+taken as a parameter (--near-fraction; on the mug 1.0-1.1 % from step 300 to 5000, 64 grasps: E_pen's kernel visits
+only those, found in a BVH over the points). BVH queries, of the mesh and of the points, are counted as a fixed cost
+per query (node visits x flops per visit), which makes them a lower bound. The floor is
 max(flops / peak, bytes / bandwidth); the ratio is measured time over floor.
 """
 
@@ -16,7 +17,7 @@ import argparse
 from dgn_warp.pose import pose_dim
 
 
-def counts(hand, points: int = 2000, near_fraction: float = 0.15, n_contact: int = 4, bvh_visits: int = 24):
+def counts(hand, points: int = 2000, near_fraction: float = 0.01, n_contact: int = 4, bvh_visits: int = 24):
     G = len(hand.geom_names)
     S = len(hand.sphere_radius)
     P2 = len(hand.sphere_pairs)
@@ -27,13 +28,15 @@ def counts(hand, points: int = 2000, near_fraction: float = 0.15, n_contact: int
     # forward kinematics: per link ~4 chain steps of (3x3 @ 3x3 = 45, Rodrigues ~40, mat-vec 15); backward ~2x
     per["forward_kinematics"] = (L * 4 * 100 * 3, L * (9 + 3) * 4 * 3)
     per["geom_frames+points"] = ((G * 60 + S * 18) * 3, (G + S) * 12 * 4 * 3)
-    # reverse penetration, fused: bound test (9 flops) for every (point, primitive); near pairs add transform (15),
-    # distance (~15) and gradient accumulation (~30)
-    per["reverse_penetration"] = (G * points * 9 + G * points * near_fraction * 60, G * (48 + 48))
+    # reverse penetration, fused: per primitive one BVH box query over the object points; the points it returns (at
+    # least the near ones) get the bound test (9 flops), transform (15), distance (~15) and gradient (~30)
+    per["reverse_penetration"] = (G * (bvh_visits * 20 + points * near_fraction * 69), G * (48 + 48))
     # sphere penetration: one bounded BVH closest-point query (visits x ~20 flops) + gradient
     per["sphere_penetration"] = (S * (bvh_visits * 20 + 30), S * (12 + 12 + 4))
     per["contact_points+distance"] = (n_contact * (bvh_visits * 20 + 60) * 3, n_contact * 40 * 3)
-    per["self_penetration"] = (P2 * 12 * 3, S * 12 * 3)  # pair indices are shared by all grasps (cached)
+    # fused: every pair tested from both of its spheres (~10 flops, the square root only for overlaps); the
+    # partner lists are shared by all grasps (cached)
+    per["self_penetration"] = (P2 * 2 * 10, S * 12 * 2)
     per["joints+sum+optimizer"] = (J * 8 + D * 12, D * 4 * 8)
     return per
 
@@ -43,7 +46,7 @@ def main() -> None:
     ap.add_argument("--measured", type=float, default=None, help="measured grasp-steps per second")
     ap.add_argument("--peak-tflops", type=float, default=67.0, help="FP32 peak (H100 SXM: 67)")
     ap.add_argument("--bandwidth-tbs", type=float, default=3.35, help="memory bandwidth (H100 SXM: 3.35)")
-    ap.add_argument("--near-fraction", type=float, default=0.15)
+    ap.add_argument("--near-fraction", type=float, default=0.01)
     a = ap.parse_args()
     from dgn_warp.hands import load_hand
 

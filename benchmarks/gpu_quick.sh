@@ -41,22 +41,35 @@ case ${1:-} in
     mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
     for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
     export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    BASE=${BASE:-gpu_base}
     { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; date -u; } > "$OUT/gpu.txt" 2>&1
     ( timeout 200 python3 -P benchmarks/synthesis_throughput.py --device cpu --batches 16,64 --steps 10 --warmup 20 \
         --no-cold > "$OUT/cpu_tp.txt" 2>&1 ) &
+    if [ -d "${BASE:-gpu_base}" ]; then  # a baseline tree (git archive of an earlier commit), timed in the same run
+      mkdir -p /tmp/pkg_base && rm -rf /tmp/pkg_base/dgn_warp && cp -r "$BASE/dgn_warp" /tmp/pkg_base/
+      for d in kernels hands stages; do ln -s "$PWD/$BASE/$d" "/tmp/pkg_base/dgn_warp/$d"; done
+      PYTHONPATH=/tmp/site:/tmp/pkg_base timeout "${CUDA_LIMIT:-200}" python3 -P "$BASE/benchmarks/synthesis_throughput.py" \
+        --device cuda --batches 4096,16384,65536 --steps 50 --warmup 100 --no-cold > "$OUT/cuda_tp_base.txt" 2>&1
+      echo "base rc=$?" >> "$OUT/cuda_tp_base.txt"
+    fi
     timeout "${CUDA_LIMIT:-200}" python3 -P benchmarks/synthesis_throughput.py --device cuda \
       --batches 1024,4096,16384,65536 --steps 50 --warmup 100 --no-cold > "$OUT/cuda_tp.txt" 2>&1
     echo "cuda rc=$?" >> "$OUT/cuda_tp.txt"
+    # each kernel's share of a step (Warp's CUDA activity timing), and whether Nsight is on the machine
+    { command -v nsys ncu; nvcc --version | tail -1; } > "$OUT/tools.txt" 2>&1
+    timeout "${PROFILE_LIMIT:-120}" python3 -P benchmarks/step_profile.py --device cuda --batch 16384 --steps 20 \
+      > "$OUT/step_profile.txt" 2>&1
+    echo "profile rc=$?" >> "$OUT/step_profile.txt"
     # --continue-on-collection-errors: a file that imports something not packed here (Newton, pxr) must not stop
     # the others from running
     timeout "${TEST_LIMIT:-150}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
       tests/test_energy.py tests/test_energy_terms.py tests/test_annealing.py tests/test_initialization.py \
       tests/test_synthesis.py tests/test_contact_snap.py tests/test_surface_penetration.py \
-      tests/test_gravity_force_closure.py -k cuda \
+      tests/test_gravity_force_closure.py -k cuda --durations=10 \
       > "$OUT/cuda_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
     wait
-    cat "$OUT"/*.txt ;;
+    cat "$OUT"/tools.txt "$OUT"/cuda_tp_base.txt "$OUT"/cuda_tp.txt "$OUT"/step_profile.txt "$OUT"/cuda_tests.txt; tail -5 "$OUT"/cpu_tp.txt ;;
   e2e)
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
     python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p2/*.whl
@@ -66,7 +79,7 @@ case ${1:-} in
       ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} > "$OUT/e2e_cuda.txt" 2>&1
     echo "e2e rc=$?" >> "$OUT/e2e_cuda.txt"
     timeout "${TEST_LIMIT:-200}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
-      tests/test_kinematics.py tests/test_validation.py tests/test_annealing.py tests/test_synthesis.py -k cuda \
+      tests/test_kinematics.py tests/test_validation.py -k cuda --durations=15 \
       > "$OUT/cuda_validation_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_validation_tests.txt"
     cat "$OUT"/e2e_cuda.txt "$OUT"/cuda_validation_tests.txt ;;

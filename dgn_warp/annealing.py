@@ -175,9 +175,13 @@ class Annealer:
             setattr(self, graph_attr, cap.graph)
         wp.capture_launch(getattr(self, graph_attr))
 
-    def step(self) -> None:
-        """One optimizer step. On CUDA the first call captures a graph that later calls replay."""
-        self._run_captured("_graph", self._launch_step)
+    def step(self, captured: bool = True) -> None:
+        """One optimizer step. On CUDA the first call captures a graph that later calls replay; ``captured=False``
+        launches the step's kernels one by one instead (for per-kernel timing, benchmarks/step_profile.py)."""
+        if captured:
+            self._run_captured("_graph", self._launch_step)
+        else:
+            self._launch_step()
 
     def _launch_refine_step(self) -> None:
         c, e, dev = self.config, self.energy, self.energy.device

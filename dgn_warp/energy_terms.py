@@ -254,7 +254,8 @@ class Penetration(EnergyTerm):
             return
         d_rot, d_pos, sphere_d_pos = buffers["d_rot"], buffers["d_pos"], buffers["sphere_d_pos"]
         wp.launch(penetration_kernels.reverse_penetration_fused, dim=(n, G), device=dev,
-                  inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, self.point_weight(obj),
+                  inputs=[h.geom_type, h.geom_size, h.geom_bound, obj.surface_points, obj.point_bvh.id,
+                          self.point_weight(obj),
                           e.geom_rot, e.geom_pos],
                   outputs=[value, d_rot, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
@@ -298,23 +299,50 @@ class Penetration(EnergyTerm):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class SelfPenetration(EnergyTerm):
-    """E_spen = sum over the hand's sphere pairs of max(r_a + r_b - |c_a - c_b|, 0) [m]."""
+    """E_spen = sum over the hand's sphere pairs of max(r_a + r_b - |c_a - c_b|, 0) [m].
+
+    ``fused``: value and gradient in one pass per (grasp, sphere), the gradient applied by a function recorded on
+    the tape; False launches one thread per (grasp, pair) and lets the tape differentiate it (the two agree,
+    tests/test_energy.py). The fused form is the faster: ~4000 pairs per grasp on the ShadowHand, whose autodiff
+    replay was a quarter of a CPU step (benchmarks/RESULTS.md)."""
 
     name: ClassVar[str] = "E_spen"
     unit: ClassVar[str] = "m"
     weight: float = 10.0
     filter_max: float | None = 0.005
+    fused: bool = True
+
+    def buffers(self, energy) -> dict:
+        import warp as wp
+
+        if not self.fused:
+            return {}
+        # dE_spen / d sphere centre [1]
+        return {"d_pos": wp.zeros((energy.n_grasp, energy.num_spheres), dtype=wp.vec3, device=energy.device)}
 
     def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
         import warp as wp
 
         from dgn_warp.kernels import energy as energy_kernels
+        from dgn_warp.kernels import penetration as penetration_kernels
 
-        h = energy.hand
-        if h.sphere_pairs.shape[0] > 0:
-            wp.launch(energy_kernels.self_penetration, dim=(energy.n_grasp, h.sphere_pairs.shape[0]),
-                      device=energy.device, inputs=[h.sphere_radius, h.sphere_pairs, energy.sphere_pos],
-                      outputs=[value])
+        e, h, n, dev = energy, energy.hand, energy.n_grasp, energy.device
+        if h.sphere_pairs.shape[0] == 0:
+            return
+        if not self.fused:
+            wp.launch(energy_kernels.self_penetration, dim=(n, h.sphere_pairs.shape[0]), device=dev,
+                      inputs=[h.sphere_radius, h.sphere_pairs, e.sphere_pos], outputs=[value])
+            return
+        d_pos = buffers["d_pos"]
+        wp.launch(penetration_kernels.self_penetration_fused, dim=(n, e.num_spheres), device=dev,
+                  inputs=[h.sphere_radius, h.sphere_partner_start, h.sphere_partner, e.sphere_pos],
+                  outputs=[value, d_pos], record_tape=False)  # its gradient is recorded below
+        if tape is not None:
+            def self_backward():
+                wp.launch(penetration_kernels.sphere_penetration_adjoint, dim=(n, e.num_spheres), device=dev,
+                          inputs=[value.grad, d_pos], outputs=[e.sphere_pos.grad])
+
+            tape.record_func(self_backward, arrays=[value, e.sphere_pos])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

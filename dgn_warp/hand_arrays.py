@@ -42,6 +42,17 @@ def geom_bounds(hand: HandModel) -> np.ndarray:
                     np.where(hand.geom_type == GeomType.BOX, np.linalg.norm(s, axis=1), s[:, 0])) + 1e-4
 
 
+def sphere_partners(pairs: np.ndarray, n_sphere: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sphere pairs as adjacency lists: (S + 1,) int32 starts and (2 n_pair,) int32 partners, each pair listed
+    under both of its spheres, partners in pair order (the layout of ``penetration.self_penetration_fused``)."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    owner = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    other = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    order = np.argsort(owner, kind="stable")
+    start = np.searchsorted(owner[order], np.arange(n_sphere + 1), side="left")
+    return start.astype(np.int32), other[order].astype(np.int32)
+
+
 @dataclasses.dataclass
 class HandArrays:
     model: HandModel  # the hand these arrays are the device copy of
@@ -71,6 +82,8 @@ class HandArrays:
     surface_point: wp.array  # (P,) [m] link frame, SURFACE_SAMPLE_SPACING apart on the primitives' outer surface
     sphere_radius: wp.array
     sphere_pairs: wp.array
+    sphere_partner_start: wp.array  # (S + 1,) each sphere's partners in sphere_partner: [start[a], start[a + 1])
+    sphere_partner: wp.array  # (2 n_pair,) the other sphere of every pair, listed under both of its spheres
     coupling_follower: wp.array
     coupling_leader: wp.array
     coupling_ratio: wp.array
@@ -90,6 +103,7 @@ class HandArrays:
         group_end = np.searchsorted(sorted_link, hand.contact_link, side="right").astype(np.int32)
         c = np.array(hand.couplings, dtype=np.float64).reshape(-1, 4)
         s_link, s_point, _ = hand_surface_samples(hand, SURFACE_SAMPLE_SPACING, outer_only=True)
+        partner_start, partner = sphere_partners(hand.sphere_pairs, len(hand.sphere_radius))
         return cls(
             model=hand,
             device=device,
@@ -118,6 +132,8 @@ class HandArrays:
             surface_point=arr(s_point.astype(f32), wp.vec3),
             sphere_radius=arr(hand.sphere_radius.astype(f32), float),
             sphere_pairs=arr(hand.sphere_pairs.astype(np.int32), int),
+            sphere_partner_start=arr(partner_start, int),
+            sphere_partner=arr(partner, int),
             coupling_follower=arr(c[:, 0].astype(np.int32), int),
             coupling_leader=arr(c[:, 1].astype(np.int32), int),
             coupling_ratio=arr(c[:, 2].astype(f32), float),

@@ -25,6 +25,9 @@ class ObjectArrays:
     which the grid covers. The penetration kernels use it only to skip the buried-sphere query for spheres it
     proves outside (``kernels.object_sdf.certainly_outside``), so it changes no result, only the cost: that query
     otherwise grows with the face count (measured: ``benchmarks/step_vs_faces.py``).
+
+    ``point_bvh`` is a ``wp.Bvh`` over the surface samples, which E_pen's fused kernel queries for the few samples
+    near each hand primitive.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None,
@@ -40,6 +43,10 @@ class ObjectArrays:
         self.indices = wp.array(np.asarray(faces, np.int32).reshape(-1), dtype=int, device=device)
         self.mesh = wp.Mesh(points=self.points, indices=self.indices, support_winding_number=True)
         self.surface_points = wp.array(np.asarray(surface_points, np.float32), dtype=wp.vec3, device=device)
+        # the points as empty boxes: E_pen's threads find the few points near their primitive in it (the BVH
+        # reads its bounds arrays, so both are kept alive with it)
+        self._point_uppers = wp.clone(self.surface_points)
+        self.point_bvh = wp.Bvh(self.surface_points, self._point_uppers)
         self._vertices, self._faces = np.asarray(vertices, np.float64), np.asarray(faces)  # no copies of an asset's
         self.radius = float(np.linalg.norm(self._vertices, axis=1).max())  # [m]
         lo, hi = self._vertices.min(axis=0), self._vertices.max(axis=0)

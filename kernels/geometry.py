@@ -48,3 +48,17 @@ def sd_geom(kind: int, p: wp.vec3, size: wp.vec3) -> float:
     if kind == GeomType.BOX:
         return sd_box(p, size)
     return wp.length(p) - size[0]
+
+
+@wp.func
+def geom_world_half_extent(kind: int, size: wp.vec3, rot: wp.mat33) -> wp.vec3:
+    """Half the edges of the world-axis box around a primitive with frame rotation ``rot``: the box of its own
+    frame's bounding box (capsule: radius, radius, half length + radius), turned into the world axes."""
+    e = wp.vec3(size[0], size[0], size[0])
+    if kind == GeomType.CAPSULE:
+        e = wp.vec3(size[0], size[0], size[1] + size[0])
+    if kind == GeomType.BOX:
+        e = size
+    return wp.vec3(wp.abs(rot[0, 0]) * e[0] + wp.abs(rot[0, 1]) * e[1] + wp.abs(rot[0, 2]) * e[2],
+                   wp.abs(rot[1, 0]) * e[0] + wp.abs(rot[1, 1]) * e[1] + wp.abs(rot[1, 2]) * e[2],
+                   wp.abs(rot[2, 0]) * e[0] + wp.abs(rot[2, 1]) * e[1] + wp.abs(rot[2, 2]) * e[2])

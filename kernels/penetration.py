@@ -7,7 +7,7 @@ import warp as wp
 
 from dgn_warp.hands import GeomType
 
-from .geometry import sd_geom
+from .geometry import geom_world_half_extent, sd_geom
 from .object_sdf import object_penetration, object_penetration_grad, point_depth_grad
 
 wp.set_module_options({"enable_backward": False})
@@ -116,6 +116,7 @@ def reverse_penetration_fused(
     geom_size: wp.array[wp.vec3],  # (G,) [m]
     geom_bound: wp.array[float],  # (G,) [m]
     object_points: wp.array[wp.vec3],  # (P,) [m]
+    point_bvh: wp.uint64,  # ObjectArrays.point_bvh: a BVH over object_points
     point_weight: float,  # [1] what each point's depth counts (Penetration.point_area)
     # Inputs:
     geom_rot_in: wp.array2d[wp.mat33],  # (n_grasp, G) world frames of the hand's collision primitives
@@ -125,19 +126,24 @@ def reverse_penetration_fused(
     d_rot_out: wp.array2d[wp.mat33],  # (n_grasp, G) dE_pen/d geom_rot
     d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, G) [1] dE_pen/d geom_pos
 ):
-    """``reverse_penetration`` and its gradient in one pass: one thread per (grasp, primitive) loops over the
-    object points with the primitive's frame in registers, so the backward pass needs no replay and the energy
-    needs one atomic per primitive instead of one per penetrating point."""
+    """``reverse_penetration`` and its gradient in one pass: one thread per (grasp, primitive) visits the object
+    points in the world box around the primitive, found in the points' BVH, with the primitive's frame in
+    registers, so the backward pass needs no replay and the energy needs one atomic per primitive instead of one
+    per penetrating point. About 1 % of the points lie near a primitive once the hands reach the object (20 of
+    2000 on the mug), so the BVH spares the thread ~99 % of a loop over all of them."""
     g, i = wp.tid()
     R = geom_rot_in[g, i]
     c = geom_pos_in[g, i]
     kind = geom_type[i]
     size = geom_size[i]
     bound_sq = geom_bound[i] * geom_bound[i]
+    half = geom_world_half_extent(kind, size, R)
     e = float(0.0)
     dc = wp.vec3(0.0)
     dR = wp.mat33(0.0)
-    for p in range(object_points.shape[0]):
+    query = wp.bvh_query_aabb(point_bvh, c - half, c + half)
+    p = int(0)
+    while wp.bvh_query_next(query, p):
         rel = object_points[p] - c
         if wp.length_sq(rel) < bound_sq:
             local = wp.transpose(R) @ rel
@@ -242,3 +248,40 @@ def surface_penetration_fused(
         wp.atomic_add(d_rot_out, g, li, wp.outer(sample_weight * grad, local))
         wp.atomic_add(d_pos_out, g, li, sample_weight * grad)
 
+
+
+@wp.kernel
+def self_penetration_fused(
+    # Model:
+    sphere_radius: wp.array[float],  # (S,) [m]
+    partner_start: wp.array[int],  # (S + 1,) each sphere's partners in ``partner``: [start[a], start[a + 1])
+    partner: wp.array[int],  # (2 n_pair,) the other sphere of each pair, listed under both of its spheres
+    # Inputs:
+    sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
+    # Outputs:
+    e_spen_out: wp.array[float],  # (n_grasp,) [m], accumulated
+    d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) [1] dE_spen / d sphere centre
+):
+    """``energy.self_penetration`` and its gradient in one pass: one thread per (grasp, sphere) walks the sphere's
+    partners, adds the overlaps of the pairs whose other sphere has the higher index (so each pair counts once) and
+    writes its own centre's gradient over all its pairs. No atomics but one per sphere, and the backward pass is
+    one multiply per sphere (``sphere_penetration_adjoint``) instead of an autodiff replay per pair."""
+    g, a = wp.tid()
+    pa = sphere_pos_in[g, a]
+    ra = sphere_radius[a]
+    e = float(0.0)
+    grad = wp.vec3(0.0)
+    for k in range(partner_start[a], partner_start[a + 1]):
+        b = partner[k]
+        rel = pa - sphere_pos_in[g, b]
+        reach = ra + sphere_radius[b]
+        dist_sq = wp.length_sq(rel)
+        if dist_sq < reach * reach:  # most pairs are apart: the square root only for the overlapping ones
+            dist = wp.sqrt(dist_sq)
+            if b > a:
+                e = e + (reach - dist)
+            if dist > 1.0e-9:
+                grad = grad - rel / dist  # d overlap / d pa
+    if e > 0.0:
+        wp.atomic_add(e_spen_out, g, e)
+    d_pos_out[g, a] = grad

@@ -30,6 +30,8 @@ CASES = [
     ("q1_cost.py", ["--num", "0"], "--num"),
     ("q1_cost.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
+    ("step_profile.py", ["--device", "cpu"], "--device cpu"),
+    ("step_profile.py", ["--batch", "0"], "--batch"),
     ("synthesis_throughput.py", ["--batches", "8,0"], "--batches"),
     ("synthesis_throughput.py", ["--object", "no_such_object"], "no_such_object"),
     ("validation_throughput.py", ["--worlds", "x"], "--worlds"),

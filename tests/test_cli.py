@@ -113,7 +113,7 @@ def test_synth_closure_friction_reaches_the_filter(tmp_path):
     from dgn_warp.stages import read_grasp_stage
 
     out = tmp_path / "closure.usda"
-    rc, so, se = run_cli("synth", "--object", "bottle", "--num", "16", "--seed", "5", "--steps", "1500",
+    rc, so, se = run_cli("synth", "--object", "bottle", "--num", "48", "--seed", "5", "--steps", "1500",
                          "--closure-friction", "0.5", "--out", str(out), "--quiet")
     assert rc == 0, se
     g = read_grasp_stage(str(out)).grasps

@@ -6,7 +6,8 @@ import trimesh
 import warp as wp
 from warp.autograd import gradcheck
 
-from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, Penetration
+from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, Penetration, SelfPenetration
+from dgn_warp.hand_arrays import sphere_partners
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
@@ -243,6 +244,29 @@ def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
     assert np.all(out[False][0] > 0)
     np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-4)
     np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-3, atol=1e-3)
+
+
+def test_fused_self_penetration_matches_tape_version(shadow, box_mesh, device):
+    """The fused value-and-gradient E_spen kernel equals the per-pair autodiff kernel, value and gradient, at poses
+    where many sphere pairs overlap."""
+    n = 2
+    p0 = _poses(shadow, box_mesh, n, 0.45)
+    contacts = _two_grasps_contacts(device)
+    out = {}
+    for fused in (True, False):
+        E = _energy(shadow, box_mesh, device, n, _terms_with(SelfPenetration(fused=fused)))
+        out[fused] = _value_and_summed_gradient(E, p0, contacts, "E_spen")
+    assert out[False][0][1] > 0.01, out[False][0]  # several pairs overlap: the comparison is not vacuous
+    np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-5)
+    assert np.abs(out[False][1]).max() > 0.1
+    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-4, atol=1e-4)
+
+
+def test_sphere_partners_list_every_pair_under_both_spheres():
+    pairs = np.array([[0, 2], [1, 2], [0, 3], [2, 3]])
+    start, partner = sphere_partners(pairs, 5)
+    assert start.tolist() == [0, 2, 3, 6, 8, 8]  # sphere 4 has no pair
+    assert [sorted(partner[start[a]:start[a + 1]].tolist()) for a in range(5)] == [[2, 3], [2], [0, 1, 3], [0, 2], []]
 
 
 def test_sign_grid_matches_trimesh_and_covers_the_box(device):

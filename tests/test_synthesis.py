@@ -37,12 +37,11 @@ def _hand_signed_distance(hand, joints, R0, p0, points):
 @pytest.mark.parametrize("name", ["bottle", "box"])
 def test_end_to_end_kept_grasps_touch_and_do_not_penetrate(shadow, name, device):
     obj = load_object(name, scale=0.1)
-    # This test checks the geometry of the kept grasps, not the pass rate (benchmarks/synthesis_quality.py does):
-    # at ~15-20 % per grasp, 16 grasps keep 3 or more for some seeds only. Seed 5 is the first of 1..8 that does
-    # for both objects under the keyed random streams. CUDA's float atomics have no fixed order, so its runs leave
-    # the CPU's path and keep other grasps (1 of 16 on the box on an H200); the GPU runs 64 as fast as 16, so
-    # there 64 are drawn, the 16 seed-5 ones among them.
-    n = 16 if device == "cpu" else 64
+    # This test checks the geometry of the kept grasps, not the pass rate (benchmarks/synthesis_quality.py does).
+    # At ~15-20 % per grasp, 16 grasps kept 3 or more for some seeds and toolchains only, and any change of float
+    # rounding (CUDA's unordered atomics, another Warp, a reordered sum) moves the trajectories. 64 grasps keep 3 or
+    # more at 15 % with probability 0.9997, and cost about what 16 did before the BVH-culled E_pen.
+    n = 64
     cfg = SynthesisConfig(num_grasps=n, seed=5, annealing=AnnealingConfig(steps=1500))
     result = synthesize(shadow, obj, cfg, device=device, progress=False)
     g = result.grasps
@@ -124,7 +123,7 @@ def test_the_closure_test_drops_exactly_the_kept_grasps_without_force_closure(sh
     from dgn_warp.pipeline.validator import with_q1
 
     obj = load_object("bottle", scale=0.1)
-    cfg = SynthesisConfig(num_grasps=16, seed=5, annealing=AnnealingConfig(steps=1500))
+    cfg = SynthesisConfig(num_grasps=48, seed=5, annealing=AnnealingConfig(steps=1500))
     plain = synthesize(shadow, obj, cfg, device="cpu", progress=False).grasps
     closed = synthesize(shadow, obj, cfg.replace(filter=FilterConfig(closure_friction=0.5)), device="cpu",
                         progress=False).grasps
