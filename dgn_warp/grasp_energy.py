@@ -15,7 +15,7 @@ import warp as wp
 from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm, check_terms
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.kernels import energy as energy_kernels
-from dgn_warp.kernels import fk, penetration
+from dgn_warp.kernels import contact_queries, fk, penetration
 from dgn_warp.object_arrays import ObjectArrays
 
 
@@ -23,8 +23,8 @@ class GraspEnergy:
     """Buffers and launches for the energy of ``n_grasp`` poses with ``n_contact`` sampled contacts each.
 
     Shared by every term (shapes per batch): link frames (n_grasp, L), primitive frames (n_grasp, G), sphere
-    centres (n_grasp, S) [m], contact positions and signed distances (n_grasp, n_contact) [m] and the object's unit
-    normals there, and the sums of the contacts' unit normals and torques (n_grasp,). ``values[name]`` is each term's (n_grasp,) value and ``energy``
+    centres (n_grasp, S) [m], contact positions and signed distances (n_grasp, n_contact) [m], their nearest faces
+    and sides and the object's unit normals there, and the sums of the contacts' unit normals and torques (n_grasp,). ``values[name]`` is each term's (n_grasp,) value and ``energy``
     their weighted sum.
     """
 
@@ -50,6 +50,8 @@ class GraspEnergy:
         self.contact_pos = z((n_grasp, n_contact), wp.vec3)
         self.contact_dist = z((n_grasp, n_contact))
         self.contact_normal = z((n_grasp, n_contact), wp.vec3)
+        self.contact_face = wp.zeros((n_grasp, n_contact), dtype=int, device=dev)  # nearest face, -1: none
+        self.contact_sign = wp.zeros((n_grasp, n_contact), dtype=float, device=dev)  # [1] -1 inside, +1 outside
         self.force_sum = z(n_grasp, wp.vec3)
         self.torque_sum = z(n_grasp, wp.vec3)
         self.max_dist = 10.0 * obj.radius + 1.0  # [m] far enough that every query finds the closest point
@@ -86,13 +88,18 @@ class GraspEnergy:
         wp.launch(fk.points_on_links, dim=(n, self.num_spheres), device=dev,
                   inputs=[h.sphere_link, h.sphere_center, self.link_rot, self.link_pos], outputs=[self.sphere_pos])
         if self.snap_contacts:  # integer indices: nothing to differentiate, so kept off the tape
-            wp.launch(energy_kernels.snap_contacts, dim=(n, self.n_contact), device=dev, record_tape=False,
+            wp.launch(contact_queries.snap_contacts, dim=(n, self.n_contact), device=dev, record_tape=False,
                       inputs=[self.obj.mesh.id, h.cand_point, h.cand_link, h.cand_group_start, h.cand_group_end,
                               h.cand_by_link, self.max_dist, self.obj.winding, self.link_rot, self.link_pos],
                       outputs=[contact_idx])
-        wp.launch(energy_kernels.contact_points, dim=(n, self.n_contact), device=dev,
+        # the BVH query off the tape, then the distance to the face it found on it
+        wp.launch(contact_queries.closest_faces, dim=(n, self.n_contact), device=dev, record_tape=False,
                   inputs=[self.obj.mesh.id, h.cand_link, h.cand_point, self.max_dist, self.obj.winding,
                           self.link_rot, self.link_pos, contact_idx],
+                  outputs=[self.contact_face, self.contact_sign])
+        wp.launch(energy_kernels.contact_points, dim=(n, self.n_contact), device=dev,
+                  inputs=[self.obj.points, self.obj.indices, h.cand_link, h.cand_point, self.max_dist,
+                          self.link_rot, self.link_pos, contact_idx, self.contact_face, self.contact_sign],
                   outputs=[self.contact_pos, self.contact_dist, self.contact_normal, self.force_sum, self.torque_sum])
         for t in self.terms:
             t.launch(self, self.values[t.name], self.term_buffers[t.name], pose, contact_idx, tape)

@@ -7,10 +7,12 @@ Modules:
     geometry      rotations (6D, axis-angle) and primitive signed distances
     fk            batched forward kinematics: pose vectors -> link frames
     object_sdf    the object's signed distance and normal on a ``wp.Mesh``
+    contact_queries  the contacts' mesh queries off the tape: nearest faces and sides, snapping
     energy        the contacts and the DexGraspNet energy terms E_fc, E_dis, E_pen, E_spen, E_joints, weighted
     contact_forces  the best contact force magnitudes of the force-closure term (ForceClosure.force_ratio)
     annealing     the optimizer step: RMSProp proposal, contact resampling, Metropolis acceptance
-    penetration   depth queries (filter, validation) and the fused E_pen kernels with hand-written adjoints
+    penetration   depth queries (filter, validation) and the fused E_pen and E_spen kernels with hand-written
+                  adjoints
     validation    per-world set-up and end-of-run measurements of the Newton validation
 
 Kernel conventions (MuJoCo Warp's): parameters in three commented groups, ``# Model:`` (the hand's and the object's

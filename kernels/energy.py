@@ -23,60 +23,24 @@ Terms (one value per grasp, shape (n_grasp,)):
 import warp as wp
 
 from .fk import POSE_JOINTS
-from .geometry import sd_geom
-from .object_sdf import object_penetration, object_sdf
-
-
-@wp.kernel(enable_backward=False)
-def snap_contacts(
-    # Model:
-    mesh: wp.uint64,
-    cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
-    cand_link: wp.array[int],  # (K,)
-    cand_group_start: wp.array[int],  # (K,) range in cand_by_link of the candidates on each candidate's link
-    cand_group_end: wp.array[int],  # (K,)
-    cand_by_link: wp.array[int],  # (K,) candidate indices ordered by link
-    max_dist: float,  # [m]
-    winding: bool,
-    # Inputs:
-    link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
-    link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
-    # Outputs:
-    contact_idx_out: wp.array2d[int],  # (n_grasp, n_contact) a marked index -(k + 1) replaced in place by the
-                                       # candidate of k's link nearest the object surface; others left
-):
-    """Marked contacts move to the candidate of their own link that lies nearest the object surface (|signed
-    distance|): a proposal that keeps the link and lets it touch wherever it is closest."""
-    g, i = wp.tid()
-    k0 = contact_idx_out[g, i]
-    if k0 >= 0:
-        return
-    k0 = -k0 - 1
-    li = cand_link[k0]
-    best = k0
-    best_d = float(1.0e30)
-    for j in range(cand_group_start[k0], cand_group_end[k0]):
-        k = cand_by_link[j]
-        x = link_rot_in[g, li] @ cand_point[k] + link_pos_in[g, li]
-        d, n = object_sdf(mesh, x, max_dist, winding)
-        if wp.abs(d) < best_d:
-            best_d = wp.abs(d)
-            best = k
-    contact_idx_out[g, i] = best
+from .geometry import closest_point_on_triangle, sd_geom
+from .object_sdf import object_penetration
 
 
 @wp.kernel
 def contact_points(
     # Model:
-    mesh: wp.uint64,
+    mesh_points: wp.array[wp.vec3],  # (V,) [m] the object mesh's vertices (ObjectArrays.points)
+    mesh_indices: wp.array[int],  # (3 F,) its triangles' vertex indices (ObjectArrays.indices)
     cand_link: wp.array[int],  # (K,)
     cand_point: wp.array[wp.vec3],  # (K,) [m] link frame
-    max_dist: float,  # [m] query radius for the object's closest point
-    winding: bool,  # winding-number sign (open meshes), else face-normal sign
+    max_dist: float,  # [m] the distance reported where no face lies within the query radius
     # Inputs:
     link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
     link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
     contact_idx_in: wp.array2d[int],  # (n_grasp, n_contact) indices into the candidates
+    contact_face_in: wp.array2d[int],  # (n_grasp, n_contact) each contact's nearest face (contact_queries.closest_faces)
+    contact_sign_in: wp.array2d[float],  # (n_grasp, n_contact) [1] -1 inside, +1 outside
     # Outputs:
     contact_pos_out: wp.array2d[wp.vec3],  # (n_grasp, n_contact) [m]
     contact_dist_out: wp.array2d[float],  # (n_grasp, n_contact) [m] signed
@@ -85,12 +49,28 @@ def contact_points(
     torque_sum_out: wp.array[wp.vec3],  # (n_grasp,) [m] sum of x_i x n_i, accumulated
 ):
     """The sampled contacts of every grasp: positions, signed distances and the sums of their unit normals and
-    torques, which the contact-distance and force-closure terms read."""
+    torques, which the contact-distance and force-closure terms read. The distance is to the face the BVH query
+    found, its closest point moving with the contact along its Voronoi region (as Warp's own query differentiates
+    it), so the adjoint costs one triangle, not a BVH traversal."""
     g, i = wp.tid()
     k = contact_idx_in[g, i]
     li = cand_link[k]
     x = link_rot_in[g, li] @ cand_point[k] + link_pos_in[g, li]
-    d, n = object_sdf(mesh, x, max_dist, winding)
+    f = contact_face_in[g, i]
+    d = max_dist
+    n = wp.vec3(0.0)
+    if f >= 0:
+        a = mesh_points[mesh_indices[3 * f]]
+        b = mesh_points[mesh_indices[3 * f + 1]]
+        c = mesh_points[mesh_indices[3 * f + 2]]
+        sign = contact_sign_in[g, i]
+        diff = x - closest_point_on_triangle(a, b, c, x)
+        dist = wp.length(diff)
+        d = sign * dist
+        if dist > 1.0e-7:
+            n = sign * diff / dist
+        else:
+            n = wp.normalize(wp.cross(b - a, c - a))
     contact_pos_out[g, i] = x
     contact_dist_out[g, i] = d
     contact_normal_out[g, i] = n

@@ -62,3 +62,38 @@ def geom_world_half_extent(kind: int, size: wp.vec3, rot: wp.mat33) -> wp.vec3:
     return wp.vec3(wp.abs(rot[0, 0]) * e[0] + wp.abs(rot[0, 1]) * e[1] + wp.abs(rot[0, 2]) * e[2],
                    wp.abs(rot[1, 0]) * e[0] + wp.abs(rot[1, 1]) * e[1] + wp.abs(rot[1, 2]) * e[2],
                    wp.abs(rot[2, 0]) * e[0] + wp.abs(rot[2, 1]) * e[1] + wp.abs(rot[2, 2]) * e[2])
+
+
+@wp.func
+def closest_point_on_triangle(a: wp.vec3, b: wp.vec3, c: wp.vec3, p: wp.vec3) -> wp.vec3:
+    """The point of triangle abc nearest ``p``, found by the Voronoi region of ``p``: a vertex, an edge or the
+    face (Ericson, Real-Time Collision Detection, 2005, sec. 5.1.5). Plain arithmetic, so Warp's adjoint moves the
+    point with ``p`` along its region: fixed at a vertex, along an edge, in the plane of the face."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = wp.dot(ab, ap)
+    d2 = wp.dot(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return a
+    bp = p - b
+    d3 = wp.dot(ab, bp)
+    d4 = wp.dot(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return b
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        return a + (d1 / (d1 - d3)) * ab
+    cp = p - c
+    d5 = wp.dot(ab, cp)
+    d6 = wp.dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return c
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        return a + (d2 / (d2 - d6)) * ac
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)
+    denom = 1.0 / (va + vb + vc)
+    return a + (vb * denom) * ab + (vc * denom) * ac

@@ -7,9 +7,9 @@ Two ways to get the sign, chosen per object by the ``winding`` flag:
 :class:`dgn_warp.object_arrays.ObjectArrays` picks the normal test for watertight meshes and the winding number
 otherwise.
 
-The distance is differentiable in the query point: the closest point is held fixed, so d(distance)/dx is the unit
+The penetration functions' hand-written gradients hold the closest point fixed, so d(distance)/dx is the unit
 direction away from the surface. The ``wp.func``s are compiled, adjoints included, into the modules of the kernels
-that call them (``kernels/energy.py``); this module's own kernel, ``object_sdf_points``, is never differentiated, so
+that call them (``kernels/energy.py``); this module's own kernels (``object_sdf_points`` and ``object_sdf_grid``) are never differentiated, so
 the module compiles no adjoints.
 """
 

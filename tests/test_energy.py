@@ -15,6 +15,7 @@ from dgn_warp.hands import GeomType
 from dgn_warp.initialization import InitConfig, PalmAnchors, initial_poses
 from dgn_warp.pose import JOINTS_START
 from dgn_warp.random_streams import GraspKeys
+from dgn_warp.kernels.geometry import closest_point_on_triangle
 from dgn_warp.kernels.object_sdf import object_sdf_points
 
 
@@ -267,6 +268,35 @@ def test_sphere_partners_list_every_pair_under_both_spheres():
     start, partner = sphere_partners(pairs, 5)
     assert start.tolist() == [0, 2, 3, 6, 8, 8]  # sphere 4 has no pair
     assert [sorted(partner[start[a]:start[a + 1]].tolist()) for a in range(5)] == [[2, 3], [2], [0, 1, 3], [0, 2], []]
+
+
+@wp.kernel
+def _closest_points_kernel(tri: wp.array2d[wp.vec3], p: wp.array[wp.vec3], out: wp.array[wp.vec3]):
+    i = wp.tid()
+    out[i] = closest_point_on_triangle(tri[i, 0], tri[i, 1], tri[i, 2], p[i])
+
+
+def test_closest_point_on_triangle_matches_trimesh(device):
+    """The Voronoi-region closest point that contact_points differentiates equals trimesh's, for points placed
+    in every region of their triangle (the 3 vertices, 3 edges and the face)."""
+    rng = np.random.default_rng(0)
+    n = 4000
+    tri = rng.normal(size=(n, 3, 3))
+    w = rng.dirichlet(np.ones(3), size=n)
+    w[: n // 2] = rng.normal(size=(n // 2, 3)) * 2.0  # barycentric weights outside the triangle: edges, vertices
+    w[: n // 2] /= w[: n // 2].sum(axis=1, keepdims=True)
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    p = np.einsum("nk,nkj->nj", w, tri) + rng.normal(size=(n, 1)) * normal
+    want = trimesh.triangles.closest_point(tri, p)
+    out = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(_closest_points_kernel, dim=n, device=device,
+              inputs=[wp.array(tri.astype(np.float32), dtype=wp.vec3, device=device),
+                      wp.array(p.astype(np.float32), dtype=wp.vec3, device=device)], outputs=[out])
+    got = out.numpy()
+    bary = trimesh.triangles.points_to_barycentric(tri, want)
+    on_edge_or_vertex = (np.abs(bary) < 1e-6).any(axis=1)
+    assert 0.3 < on_edge_or_vertex.mean() < 0.7  # both kinds of region are tested
+    np.testing.assert_allclose(got, want, atol=2e-5 * max(1.0, np.abs(p).max()))
 
 
 def test_sign_grid_matches_trimesh_and_covers_the_box(device):

@@ -53,7 +53,7 @@ def test_kernel_parameters_are_grouped_and_suffixed(module, name, kernel):
     assert not any(p.endswith(("_in", "_out")) for p in groups.get("Model", [])), f"{name}: model {groups['Model']}"
 
 
-@pytest.mark.parametrize("name", ["annealing", "penetration", "validation", "object_sdf"])
+@pytest.mark.parametrize("name", ["annealing", "penetration", "validation", "object_sdf", "contact_queries"])
 def test_modules_never_differentiated_compile_no_adjoints(name):
     module = importlib.import_module(f"dgn_warp.kernels.{name}")
     assert wp.get_module(module.__name__).options["enable_backward"] is False
