@@ -86,16 +86,22 @@ def in_grid(grid: wp.array3d[float], origin: wp.vec3, cell: float, x: wp.vec3) -
 
 
 @wp.func
-def certainly_outside(grid: wp.array3d[float], origin: wp.vec3, cell: float, x: wp.vec3) -> bool:
-    """True only if ``x`` is outside the object: the centre c of the cell holding it (the nearest boundary cell
-    for points off the grid) is outside by more than |x - c|, and the signed distance is 1-Lipschitz. False says
-    nothing (x may be either side)."""
+def certainly_outside_by(grid: wp.array3d[float], origin: wp.vec3, cell: float, x: wp.vec3, margin: float) -> bool:
+    """True only if ``x`` is outside the object by more than ``margin`` [m]: the centre c of the cell holding it
+    (the nearest boundary cell for points off the grid) is outside by more than |x - c| + margin, and the signed
+    distance is 1-Lipschitz. False says nothing."""
     u = (x - origin) / cell
     i = wp.clamp(int(wp.floor(u[0])), 0, grid.shape[0] - 1)
     j = wp.clamp(int(wp.floor(u[1])), 0, grid.shape[1] - 1)
     k = wp.clamp(int(wp.floor(u[2])), 0, grid.shape[2] - 1)
     c = origin + cell * wp.vec3(float(i) + 0.5, float(j) + 0.5, float(k) + 0.5)
-    return grid[i, j, k] > wp.length(x - c) + 1.0e-6
+    return grid[i, j, k] > wp.length(x - c) + margin + 1.0e-6
+
+
+@wp.func
+def certainly_outside(grid: wp.array3d[float], origin: wp.vec3, cell: float, x: wp.vec3) -> bool:
+    """True only if ``x`` is outside the object (``certainly_outside_by`` with no margin). False says nothing."""
+    return certainly_outside_by(grid, origin, cell, x, 0.0)
 
 
 @wp.func
@@ -103,8 +109,8 @@ def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.arra
                        cell: float, reach: float, winding: bool):
     """How deep [m] a sphere of ``radius`` at ``x`` reaches into the object (0 when clear).
 
-    Bounded closest-point queries keep this cheap for the hundreds of hand spheres per grasp. A sphere with no
-    surface within its radius is checked for being buried (to ``reach`` [m] deep) only when its centre is in the
+    Bounded closest-point queries keep this cheap for the hundreds of hand spheres per grasp, and none runs for a
+    sphere the sign grid proves clear by its radius. A sphere with no surface within its radius is checked for being buried (to ``reach`` [m] deep) only when its centre is in the
     box of the object's sign grid (``object_sdf_grid``) and the grid cannot tell that it is outside: that deep
     query is the one whose cost grows with the face count, and most hand spheres near a convex object sit in its
     bounding box but outside it.
@@ -116,9 +122,13 @@ def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.arra
 @wp.func
 def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.array3d[float], origin: wp.vec3,
                             cell: float, reach: float, winding: bool):
-    """``object_penetration`` and its gradient with respect to ``x`` (the closest point held fixed)."""
+    """``object_penetration`` and its gradient with respect to ``x`` (the closest point held fixed). A sphere the
+    sign grid proves clear of the object by its radius costs no mesh query at all (it changes no result: no face
+    lies within the radius then, and the centre is outside)."""
     pen = float(0.0)
     grad = wp.vec3(0.0)
+    if certainly_outside_by(grid, origin, cell, x, radius):
+        return pen, grad
     q = closest_point(mesh, x, radius, winding)
     if q.result:
         cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
