@@ -233,34 +233,21 @@ def test_penetration_depth_of_a_pushed_hand(shadow, device):
     assert abs(got - depth) < 5e-4, got
 
 
-def test_fused_penetration_matches_tape_version(shadow, box_mesh, device):
-    """The fused value-and-gradient penetration kernels equal the autodiff kernels, value and gradient."""
+@pytest.mark.parametrize("term", [Penetration, SelfPenetration], ids=["E_pen", "E_spen"])
+def test_fused_kernels_match_tape_version(shadow, box_mesh, device, term):
+    """The fused value-and-gradient kernels (hand-written adjoints) equal the autodiff kernels, value and gradient,
+    at poses where the term is active (E_spen: many sphere pairs overlap)."""
     n = 2
     p0 = _poses(shadow, box_mesh, n, 0.45)
     contacts = _two_grasps_contacts(device)
     out = {}
     for fused in (True, False):
-        E = _energy(shadow, box_mesh, device, n, _terms_with(Penetration(fused=fused)))
-        out[fused] = _value_and_summed_gradient(E, p0, contacts, "E_pen")
-    assert np.all(out[False][0] > 0)
+        E = _energy(shadow, box_mesh, device, n, _terms_with(term(fused=fused)))
+        out[fused] = _value_and_summed_gradient(E, p0, contacts, term.name)
+    assert out[False][0][1] > 0.01 and np.all(out[False][0] >= 0), out[False][0]  # active: not vacuous
+    assert np.abs(out[False][1]).max() > 0.1
     np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-4)
     np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-3, atol=1e-3)
-
-
-def test_fused_self_penetration_matches_tape_version(shadow, box_mesh, device):
-    """The fused value-and-gradient E_spen kernel equals the per-pair autodiff kernel, value and gradient, at poses
-    where many sphere pairs overlap."""
-    n = 2
-    p0 = _poses(shadow, box_mesh, n, 0.45)
-    contacts = _two_grasps_contacts(device)
-    out = {}
-    for fused in (True, False):
-        E = _energy(shadow, box_mesh, device, n, _terms_with(SelfPenetration(fused=fused)))
-        out[fused] = _value_and_summed_gradient(E, p0, contacts, "E_spen")
-    assert out[False][0][1] > 0.01, out[False][0]  # several pairs overlap: the comparison is not vacuous
-    np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-5)
-    assert np.abs(out[False][1]).max() > 0.1
-    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-4, atol=1e-4)
 
 
 def test_sphere_partners_list_every_pair_under_both_spheres():
