@@ -24,8 +24,8 @@ class GraspEnergy:
 
     Shared by every term (shapes per batch): link frames (n_grasp, L), primitive frames (n_grasp, G), sphere
     centres (n_grasp, S) [m], contact positions and signed distances (n_grasp, n_contact) [m], their nearest faces
-    and sides and the object's unit normals there, and the sums of the contacts' unit normals and torques (n_grasp,). ``values[name]`` is each term's (n_grasp,) value and ``energy``
-    their weighted sum.
+    and sides and the object's unit normals there, and the sums of the contacts' unit normals and torques
+    (n_grasp,). ``values[name]`` is each term's (n_grasp,) value and ``energy`` their weighted sum.
     """
 
     def __init__(self, hand: HandArrays, obj: ObjectArrays, n_grasp: int, n_contact: int = 4,
