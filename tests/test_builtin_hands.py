@@ -208,6 +208,7 @@ def test_short_synthesis_passes_some_grasps_and_validation_runs(name):
     from dgn_warp.objects import load_object
     from dgn_warp.pipeline.synthesizer import synthesize
     from dgn_warp.pipeline.validator import validate_grasps
+    from dgn_warp.validation import ValidationConfig
 
     hand = load_hand(name, visuals=False)
     obj = load_object("mug", scale=0.1)
@@ -215,12 +216,19 @@ def test_short_synthesis_passes_some_grasps_and_validation_runs(name):
                      device="cpu", progress=False)
     g = res.grasps
     assert np.isfinite(g.energy).all()
-    if name in LOW_PASS_RATE:  # known shortfall (README, "The hand"): check the pipeline runs, on the best grasp
-        best = np.argsort(g.energy)[:1]
+    if name in LOW_PASS_RATE:  # known shortfall (README, "The hand"): check the pipeline runs, on the best grasps
+        candidates = np.arange(len(g))
     else:
         assert g.passed_filter.sum() >= 1, f"{name}: no grasp of 16 passed the filter in 3000 steps"
-        best = np.flatnonzero(g.passed_filter)[:1]
+        candidates = np.flatnonzero(g.passed_filter)
+    # the 4 lowest-energy candidates: the penetration gate may turn one away (a grasp off the filter can be 2 mm
+    # deep), and then it is not simulated and keeps NaN displacements, as Validator.validate documents
+    best = candidates[np.argsort(g.energy[candidates])[:4]]
     mask = np.zeros(len(g), bool)
     mask[best] = True
     out = validate_grasps(hand, obj, g, device="cpu", progress=False, mask=mask)
-    assert np.isfinite(out.object_displacement[best]).all() and np.isfinite(out.max_penetration[best]).all()
+    assert np.isfinite(out.max_penetration[best]).all()
+    gate = out.max_penetration[best] <= ValidationConfig().max_penetration
+    assert gate.any(), f"{name}: the penetration gate turned away all of {len(best)} grasps"
+    assert np.isfinite(out.object_displacement[best[gate]]).all()
+    assert np.isnan(out.object_displacement[best[~gate]]).all()
