@@ -39,7 +39,7 @@ def contact_points(
     link_rot_in: wp.array2d[wp.mat33],  # (n_grasp, L)
     link_pos_in: wp.array2d[wp.vec3],  # (n_grasp, L) [m]
     contact_idx_in: wp.array2d[int],  # (n_grasp, n_contact) indices into the candidates
-    contact_face_in: wp.array2d[int],  # (n_grasp, n_contact) each contact's nearest face (contact_queries.closest_faces)
+    contact_face_in: wp.array2d[int],  # (n_grasp, n_contact) each contact's nearest face (closest_faces)
     contact_sign_in: wp.array2d[float],  # (n_grasp, n_contact) [1] -1 inside, +1 outside
     # Outputs:
     contact_pos_out: wp.array2d[wp.vec3],  # (n_grasp, n_contact) [m]

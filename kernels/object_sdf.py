@@ -9,8 +9,8 @@ otherwise.
 
 The penetration functions' hand-written gradients hold the closest point fixed, so d(distance)/dx is the unit
 direction away from the surface. The ``wp.func``s are compiled, adjoints included, into the modules of the kernels
-that call them (``kernels/energy.py``); this module's own kernels (``object_sdf_points`` and ``object_sdf_grid``) are never differentiated, so
-the module compiles no adjoints.
+that call them (``kernels/energy.py``); this module's own kernels (``object_sdf_points`` and ``object_sdf_grid``)
+are never differentiated, so the module compiles no adjoints.
 """
 
 import warp as wp
@@ -110,10 +110,10 @@ def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.arra
     """How deep [m] a sphere of ``radius`` at ``x`` reaches into the object (0 when clear).
 
     Bounded closest-point queries keep this cheap for the hundreds of hand spheres per grasp, and none runs for a
-    sphere the sign grid proves clear by its radius. A sphere with no surface within its radius is checked for being buried (to ``reach`` [m] deep) only when its centre is in the
-    box of the object's sign grid (``object_sdf_grid``) and the grid cannot tell that it is outside: that deep
-    query is the one whose cost grows with the face count, and most hand spheres near a convex object sit in its
-    bounding box but outside it.
+    sphere the sign grid proves clear by its radius. A sphere with no surface within its radius is checked for
+    being buried (to ``reach`` [m] deep) only when its centre is in the box of the object's sign grid
+    (``object_sdf_grid``) and the grid cannot tell that it is outside: that deep query is the one whose cost grows
+    with the face count, and most hand spheres near a convex object sit in its bounding box but outside it.
     """
     pen, grad = object_penetration_grad(mesh, x, radius, grid, origin, cell, reach, winding)
     return pen
