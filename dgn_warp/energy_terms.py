@@ -325,6 +325,7 @@ class SelfPenetration(EnergyTerm):
 
         from dgn_warp.kernels import energy as energy_kernels
         from dgn_warp.kernels import penetration as penetration_kernels
+        from dgn_warp.kernels import self_penetration as self_penetration_kernels
 
         e, h, n, dev = energy, energy.hand, energy.n_grasp, energy.device
         if h.sphere_pairs.shape[0] == 0:
@@ -334,8 +335,9 @@ class SelfPenetration(EnergyTerm):
                       inputs=[h.sphere_radius, h.sphere_pairs, e.sphere_pos], outputs=[value])
             return
         d_pos = buffers["d_pos"]
-        wp.launch(penetration_kernels.self_penetration_fused, dim=(n, e.num_spheres), device=dev,
-                  inputs=[h.sphere_radius, h.sphere_partner_start, h.sphere_partner, e.sphere_pos],
+        wp.launch(self_penetration_kernels.self_penetration_fused, dim=(n, e.num_spheres), device=dev,
+                  inputs=[h.sphere_radius, h.sphere_partner_start, h.sphere_partner, h.sphere_group_start,
+                          h.sphere_group_end, h.sphere_group_rep, h.sphere_group_radius, e.sphere_pos],
                   outputs=[value, d_pos], record_tape=False)  # its gradient is recorded below
         if tape is not None:
             def self_backward():

@@ -44,13 +44,41 @@ def geom_bounds(hand: HandModel) -> np.ndarray:
 
 def sphere_partners(pairs: np.ndarray, n_sphere: int) -> tuple[np.ndarray, np.ndarray]:
     """The sphere pairs as adjacency lists: (S + 1,) int32 starts and (2 n_pair,) int32 partners, each pair listed
-    under both of its spheres, partners in pair order (the layout of ``penetration.self_penetration_fused``)."""
+    under both of its spheres, partners in pair order (the layout of ``self_penetration.self_penetration_fused``)."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     owner = np.concatenate([pairs[:, 0], pairs[:, 1]])
     other = np.concatenate([pairs[:, 1], pairs[:, 0]])
     order = np.argsort(owner, kind="stable")
     start = np.searchsorted(owner[order], np.arange(n_sphere + 1), side="left")
     return start.astype(np.int32), other[order].astype(np.int32)
+
+
+def sphere_partner_groups(start: np.ndarray, partner: np.ndarray, sphere_link: np.ndarray,
+                          sphere_center: np.ndarray, sphere_radius: np.ndarray):
+    """Each sphere's partner list cut into runs of partners on one link, with a bounding sphere per run, for the
+    broad phase of ``self_penetration.self_penetration_fused``: a run whose bound is apart from the sphere holds
+    no overlapping pair. Returns ``group_start`` (S + 1,) int32 (sphere a's runs are [group_start[a],
+    group_start[a + 1])), ``group_end`` (G,) int32 (run j covers partner entries [group_end[j - 1], group_end[j]),
+    from ``start[a]`` for a's first run), ``group_rep`` (G,) int32 (the run's member sphere the bound is centred
+    on) and ``group_radius`` (G,) float32 [m] (reaches every member's surface from the rep's centre, the members
+    being rigid on one link, plus 1 um for float rounding)."""
+    sphere_center = np.asarray(sphere_center, np.float64)
+    group_start, group_end, group_rep, group_radius = [0], [], [], []
+    for a in range(len(start) - 1):
+        members = partner[start[a]:start[a + 1]]
+        cuts = np.flatnonzero(np.diff(sphere_link[members]) != 0) + 1
+        for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(members)]):
+            run = members[lo:hi]
+            # the rep that gives the tightest bound, over the run's own members
+            reach = (np.linalg.norm(sphere_center[run][:, None] - sphere_center[run][None], axis=2)
+                     + sphere_radius[run][None])
+            best = int(np.argmin(reach.max(axis=1)))
+            group_end.append(start[a] + hi)
+            group_rep.append(run[best])
+            group_radius.append(reach[best].max() + 1e-6)
+        group_start.append(len(group_end))
+    return (np.array(group_start, np.int32), np.array(group_end, np.int32), np.array(group_rep, np.int32),
+            np.array(group_radius, np.float32))
 
 
 @dataclasses.dataclass
@@ -84,6 +112,10 @@ class HandArrays:
     sphere_pairs: wp.array
     sphere_partner_start: wp.array  # (S + 1,) each sphere's partners in sphere_partner: [start[a], start[a + 1])
     sphere_partner: wp.array  # (2 n_pair,) the other sphere of every pair, listed under both of its spheres
+    sphere_group_start: wp.array  # (S + 1,) each sphere's runs of partners on one link (sphere_partner_groups)
+    sphere_group_end: wp.array  # (G,) one past each run's last entry in sphere_partner
+    sphere_group_rep: wp.array  # (G,) the member sphere each run's bound is centred on
+    sphere_group_radius: wp.array  # (G,) [m] each run's bound radius about its rep's centre
     coupling_follower: wp.array
     coupling_leader: wp.array
     coupling_ratio: wp.array
@@ -104,6 +136,8 @@ class HandArrays:
         c = np.array(hand.couplings, dtype=np.float64).reshape(-1, 4)
         s_link, s_point, _ = hand_surface_samples(hand, SURFACE_SAMPLE_SPACING, outer_only=True)
         partner_start, partner = sphere_partners(hand.sphere_pairs, len(hand.sphere_radius))
+        groups = sphere_partner_groups(partner_start, partner, hand.sphere_link, hand.sphere_center,
+                                       hand.sphere_radius)
         return cls(
             model=hand,
             device=device,
@@ -134,6 +168,10 @@ class HandArrays:
             sphere_pairs=arr(hand.sphere_pairs.astype(np.int32), int),
             sphere_partner_start=arr(partner_start, int),
             sphere_partner=arr(partner, int),
+            sphere_group_start=arr(groups[0], int),
+            sphere_group_end=arr(groups[1], int),
+            sphere_group_rep=arr(groups[2], int),
+            sphere_group_radius=arr(groups[3], float),
             coupling_follower=arr(c[:, 0].astype(np.int32), int),
             coupling_leader=arr(c[:, 1].astype(np.int32), int),
             coupling_ratio=arr(c[:, 2].astype(f32), float),

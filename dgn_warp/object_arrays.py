@@ -20,18 +20,21 @@ class ObjectArrays:
     ``winding`` selects the sign test of the signed distance: None picks the fast face-normal test for watertight
     meshes and the winding number (robust to holes) otherwise.
 
-    ``sign_grid`` (X, Y, Z) [m] holds the signed distance (winding-number sign) at the centres of cubic cells of
-    edge ``grid_cell`` [m] from ``grid_origin`` [m], ``grid_cells`` along the longest side of the bounding box,
-    which the grid covers. The penetration kernels use it only to skip the buried-sphere query for spheres it
-    proves outside (``kernels.object_sdf.certainly_outside``), so it changes no result, only the cost: that query
-    otherwise grows with the face count (measured: ``benchmarks/step_vs_faces.py``).
+    ``sign_grid`` (X, Y, Z) [m] holds the signed distance (by the same sign test as the penetration queries) at the
+    centres of cubic cells of edge ``grid_cell`` [m] from ``grid_origin`` [m]: ``grid_cells`` cells along the
+    longest side of the bounding box, and the grid covers that box grown by ``grid_pad`` [m] on every side. The
+    penetration kernels use it only to skip the mesh queries of hand spheres it proves clear
+    (``kernels.object_sdf.certainly_outside_by``), so it changes no result, only the cost: those queries grow with
+    the face count (measured: ``benchmarks/step_vs_faces.py``). The pad, larger than a hand sphere's radius, is
+    what proves clear the spheres that hover just beyond the box's faces; without it the nearest boundary cell
+    bounds them too loosely.
 
     ``point_bvh`` is a ``wp.Bvh`` over the surface samples, which E_pen's fused kernel queries for the few samples
     near each hand primitive.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, surface_points: np.ndarray, device=None,
-                 winding: bool | None = None, grid_cells: int = 32):
+                 winding: bool | None = None, grid_cells: int = 32, grid_pad: float = 0.02):
         device = wp.get_device(device)
         if winding is None:
             from dgn_warp.mesh_topology import is_watertight
@@ -51,12 +54,13 @@ class ObjectArrays:
         self.radius = float(np.linalg.norm(self._vertices, axis=1).max())  # [m]
         lo, hi = self._vertices.min(axis=0), self._vertices.max(axis=0)
         self.grid_cell = float(max(np.max(hi - lo), 1e-6) / grid_cells)  # [m]
+        lo, hi = lo - grid_pad, hi + grid_pad
         dims = tuple(int(d) for d in np.maximum(np.ceil((hi - lo) / self.grid_cell), 1))
-        # centre the grid on the box: it covers the bounding box with at most one cell to spare per axis
+        # centre the grid on the grown box: it covers it with at most one cell to spare per axis
         self.grid_origin = wp.vec3(*(0.5 * (lo + hi) - 0.5 * self.grid_cell * np.asarray(dims)).tolist())  # [m]
         self.sign_grid = wp.zeros(dims, dtype=float, device=device)
         wp.launch(object_sdf_grid, dim=dims, device=device,
-                  inputs=[self.mesh.id, self.grid_origin, self.grid_cell, 10.0 * self.radius + 1.0],
+                  inputs=[self.mesh.id, self.grid_origin, self.grid_cell, 10.0 * self.radius + 1.0, self.winding],
                   outputs=[self.sign_grid])
 
     @functools.cached_property

@@ -68,12 +68,13 @@ def object_sdf_grid(
     origin: wp.vec3,  # [m] corner of the grid
     cell: float,  # [m] cell edge
     max_dist: float,  # [m] query radius
+    winding: bool,  # the sign test, as the penetration queries make it (ObjectArrays.winding)
     # Outputs:
-    grid_out: wp.array3d[float],  # (X, Y, Z) [m] signed distance at the cell centres (winding-number sign)
+    grid_out: wp.array3d[float],  # (X, Y, Z) [m] signed distance at the cell centres
 ):
     i, j, k = wp.tid()
     c = origin + cell * wp.vec3(float(i) + 0.5, float(j) + 0.5, float(k) + 0.5)
-    d, n = object_sdf(mesh, c, max_dist, True)
+    d, n = object_sdf(mesh, c, max_dist, winding)
     grid_out[i, j, k] = d
 
 

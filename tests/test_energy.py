@@ -7,7 +7,7 @@ import warp as wp
 from warp.autograd import gradcheck
 
 from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, Penetration, SelfPenetration
-from dgn_warp.hand_arrays import sphere_partners
+from dgn_warp.hand_arrays import sphere_partner_groups, sphere_partners
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.object_arrays import ObjectArrays
 from dgn_warp.hand_arrays import HandArrays
@@ -257,6 +257,54 @@ def test_sphere_partners_list_every_pair_under_both_spheres():
     assert [sorted(partner[start[a]:start[a + 1]].tolist()) for a in range(5)] == [[2, 3], [2], [0, 1, 3], [0, 2], []]
 
 
+def test_sphere_partner_groups_cut_each_list_into_bounded_runs_on_one_link(shadow):
+    """Each sphere's partner list, cut into runs on one link, whose bound about its rep reaches every member's
+    surface, and no run can be merged with the next (a new link starts each)."""
+    start, partner = sphere_partners(shadow.sphere_pairs, len(shadow.sphere_radius))
+    g_start, g_end, rep, radius = sphere_partner_groups(start, partner, shadow.sphere_link, shadow.sphere_center,
+                                                        shadow.sphere_radius)
+    assert g_start[0] == 0 and g_start[-1] == len(g_end) and np.all(np.diff(g_start) >= 0)
+    assert len(g_end) < len(partner) / 3  # runs of several partners each: a broad phase worth having
+    for a in range(len(start) - 1):
+        begin, prev_link = start[a], -1
+        for j in range(g_start[a], g_start[a + 1]):
+            run = partner[begin:g_end[j]]
+            links = shadow.sphere_link[run]
+            assert len(run) > 0 and np.all(links == links[0]) and links[0] != prev_link and rep[j] in run
+            reach = np.linalg.norm(shadow.sphere_center[run] - shadow.sphere_center[rep[j]], axis=1)
+            assert np.all(reach + shadow.sphere_radius[run] <= radius[j])
+            begin, prev_link = g_end[j], links[0]
+        assert begin == start[a + 1]
+
+
+def test_self_penetration_broad_phase_changes_nothing(shadow, box_mesh, device):
+    """The fused E_spen kernel gives bit for bit the same value and gradient with its broad phase as with every run
+    visited (bounds of 1e9 m), at poses where many pairs overlap, and the broad phase skips most runs."""
+    from dgn_warp.kernels.self_penetration import self_penetration_fused
+
+    n = 2
+    E = _energy(shadow, box_mesh, device, n)
+    E.forward(wp.array(_poses(shadow, box_mesh, n, 0.45), dtype=float, device=device), _two_grasps_contacts(device))
+    h, S = E.hand, E.num_spheres
+    out = {}
+    for label, radius in (("broad", h.sphere_group_radius),
+                          ("all", wp.full(h.sphere_group_radius.shape, 1.0e9, dtype=float, device=device))):
+        e, d = wp.zeros(n, dtype=float, device=device), wp.zeros((n, S), dtype=wp.vec3, device=device)
+        wp.launch(self_penetration_fused, dim=(n, S), device=device,
+                  inputs=[h.sphere_radius, h.sphere_partner_start, h.sphere_partner, h.sphere_group_start,
+                          h.sphere_group_end, h.sphere_group_rep, radius, E.sphere_pos], outputs=[e, d])
+        out[label] = e.numpy(), d.numpy()
+    assert out["all"][0].max() > 0.01 and np.abs(out["all"][1]).max() > 0.1  # active
+    np.testing.assert_array_equal(out["broad"][0], out["all"][0])
+    np.testing.assert_array_equal(out["broad"][1], out["all"][1])
+    # not vacuous: most runs are apart from their sphere (the kernel's own test, on the host)
+    pos, g_start = E.sphere_pos.numpy(), h.sphere_group_start.numpy()
+    owner = np.repeat(np.arange(S), np.diff(g_start))
+    gap = np.linalg.norm(pos[:, owner] - pos[:, h.sphere_group_rep.numpy()], axis=2)
+    skipped = gap >= (h.sphere_radius.numpy()[owner] + h.sphere_group_radius.numpy())[None]
+    assert skipped.mean() > 0.5, skipped.mean()
+
+
 @wp.kernel
 def _closest_points_kernel(tri: wp.array2d[wp.vec3], p: wp.array[wp.vec3], out: wp.array[wp.vec3]):
     i = wp.tid()
@@ -288,13 +336,17 @@ def test_closest_point_on_triangle_matches_trimesh(device):
 
 def test_sign_grid_matches_trimesh_and_covers_the_box(device):
     """ObjectArrays.sign_grid holds the signed distance at its cell centres (trimesh as the reference), on a
-    non-convex ring, and its box contains the object's bounding box."""
+    non-convex ring: 12 cells along the bounding box's longest side, and its box contains the bounding box grown
+    by the pad."""
     mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.04)
-    obj = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:1], device, grid_cells=12)
+    pad = 0.015
+    obj = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:1], device, grid_cells=12, grid_pad=pad)
     grid = obj.sign_grid.numpy()
     o, c = np.array(obj.grid_origin), obj.grid_cell
-    assert max(grid.shape) == 12
-    assert np.all(o <= mesh.bounds[0] + 1e-9) and np.all(o + c * np.array(grid.shape) >= mesh.bounds[1] - 1e-9)
+    assert np.isclose(c, np.ptp(mesh.bounds, axis=0).max() / 12)
+    assert np.all(o <= mesh.bounds[0] - pad + 1e-9)
+    assert np.all(o + c * np.array(grid.shape) >= mesh.bounds[1] + pad - 1e-9)
+    assert np.all(c * np.array(grid.shape) <= np.ptp(mesh.bounds, axis=0) + 2 * pad + c + 1e-9)  # one cell to spare
     idx = np.stack(np.meshgrid(*[np.arange(s) for s in grid.shape], indexing="ij"), -1).reshape(-1, 3)
     centres = o + c * (idx + 0.5)
     ref = -trimesh.proximity.signed_distance(mesh, centres)
@@ -311,7 +363,8 @@ def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
     mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.04)
     obj = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:1], device, grid_cells=16)
     rng = np.random.default_rng(4)
-    centres = rng.uniform(mesh.bounds[0] - 0.01, mesh.bounds[1] + 0.01, size=(4000, 3)).astype(np.float32)
+    # on the padded grid and off it (the default pad is 2 cm)
+    centres = rng.uniform(mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03, size=(4000, 3)).astype(np.float32)
     radius = np.full(1, 0.002, np.float32)
     inside = trimesh.proximity.signed_distance(mesh, centres) > 0.003  # buried beyond the sphere's radius
     assert inside.sum() > 100 and (~inside).sum() > 1000
@@ -331,6 +384,17 @@ def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
     ijk = np.clip(np.floor((centres - o) / c).astype(int), 0, np.array(g.shape) - 1)
     proved = g[tuple(ijk.T)] > np.linalg.norm(centres - (o + c * (ijk + 0.5)), axis=1)
     assert proved.mean() > 0.2 and not proved[inside].any()
+    # the pad's purpose: spheres of 8 mm hovering 12-18 mm beyond the bounding box's top are proven clear by their
+    # radius (certainly_outside_by), where the nearest boundary cell of an unpadded grid proves almost none
+    above = np.column_stack([rng.uniform(mesh.bounds[0][:2], mesh.bounds[1][:2], size=(500, 2)),
+                             mesh.bounds[1][2] + rng.uniform(0.012, 0.018, 500)])
+    clear = {}
+    for pad in (0.0, 0.02):
+        arrays = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:1], device, grid_cells=16, grid_pad=pad)
+        g, o, c = arrays.sign_grid.numpy(), np.array(arrays.grid_origin), arrays.grid_cell
+        ijk = np.clip(np.floor((above - o) / c).astype(int), 0, np.array(g.shape) - 1)
+        clear[pad] = (g[tuple(ijk.T)] > np.linalg.norm(above - (o + c * (ijk + 0.5)), axis=1) + 0.008).mean()
+    assert clear[0.02] > 0.75 and clear[0.0] < 0.1, clear
 
 
 def test_force_closure_torque_radius_divides_the_torque_by_the_object_radius(shadow, box_mesh, device):
