@@ -230,7 +230,10 @@ class Penetration(EnergyTerm):
             return out
         return {**out, "d_rot": wp.zeros((n, G), dtype=wp.mat33, device=dev),  # dE_pen / d primitive rotation
                 "d_pos": wp.zeros((n, G), dtype=wp.vec3, device=dev),  # dE_pen / d primitive position [1]
-                "sphere_d_pos": wp.zeros((n, S), dtype=wp.vec3, device=dev)}  # dE_pen / d sphere centre [1]
+                "sphere_d_pos": wp.zeros((n, S), dtype=wp.vec3, device=dev),  # dE_pen / d sphere centre [1]
+                # each sphere's last proved clearance of the object and where (sphere_penetration_fused)
+                "sphere_clear_pos": wp.zeros((n, S), dtype=wp.vec3, device=dev),  # [m]
+                "sphere_clear_dist": wp.full((n, S), -1.0, dtype=float, device=dev)}  # [m], < 0: none
 
     def launch(self, energy, value, buffers, pose, contact_idx, tape) -> None:
         import warp as wp
@@ -266,8 +269,10 @@ class Penetration(EnergyTerm):
             tape.record_func(reverse_backward, arrays=[value, e.geom_rot, e.geom_pos])
         wp.launch(penetration_kernels.sphere_penetration_fused, dim=(n, S), device=dev,
                   inputs=[obj.mesh.id, h.sphere_radius, obj.sign_grid, obj.grid_origin, obj.grid_cell,
-                          e.bury_reach, obj.winding,
-                          e.sphere_pos], outputs=[value, sphere_d_pos], record_tape=False)
+                          e.bury_reach, obj.winding, e.sphere_skin,
+                          e.sphere_pos],
+                  outputs=[value, sphere_d_pos, buffers["sphere_clear_pos"], buffers["sphere_clear_dist"]],
+                  record_tape=False)
         if tape is not None:
             def sphere_backward():
                 wp.launch(penetration_kernels.sphere_penetration_adjoint, dim=(n, S), device=dev,

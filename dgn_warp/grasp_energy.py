@@ -56,6 +56,10 @@ class GraspEnergy:
         self.torque_sum = z(n_grasp, wp.vec3)
         self.max_dist = 10.0 * obj.radius + 1.0  # [m] far enough that every query finds the closest point
         self.bury_reach = 0.05  # [m] hand spheres buried deeper than this are left to the reverse term
+        # [m] how far beyond its radius a hand sphere's query looks, to prove a clearance that spares it the next
+        # few queries (Penetration's fused kernel). Off where the sign is the winding number's: that sign can flip
+        # away from the surface of an open mesh, so the distance bound that the clearance rests on does not hold.
+        self.sphere_skin = 0.0 if obj.winding else 0.004
         self.surface_reach = 0.01  # [m] the surface samples' query radius: deeper, the spheres are in the object too
         self.values = {t.name: z(n_grasp) for t in self.terms}
         self.term_buffers = {t.name: t.buffers(self) for t in self.terms}

@@ -116,21 +116,26 @@ def object_penetration(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.arra
     (``object_sdf_grid``) and the grid cannot tell that it is outside: that deep query is the one whose cost grows
     with the face count, and most hand spheres near a convex object sit in its bounding box but outside it.
     """
-    pen, grad = object_penetration_grad(mesh, x, radius, grid, origin, cell, reach, winding)
+    pen, grad, clear = object_penetration_grad(mesh, x, radius, grid, origin, cell, reach, winding, 0.0)
     return pen
 
 
 @wp.func
 def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp.array3d[float], origin: wp.vec3,
-                            cell: float, reach: float, winding: bool):
-    """``object_penetration`` and its gradient with respect to ``x`` (the closest point held fixed). A sphere the
-    sign grid proves clear of the object by its radius costs no mesh query at all (it changes no result: no face
-    lies within the radius then, and the centre is outside)."""
+                            cell: float, reach: float, winding: bool, skin: float):
+    """``object_penetration``, its gradient with respect to ``x`` (the closest point held fixed) and a clearance
+    [m]: a lower bound of the signed distance at ``x`` that the queries proved, or -1 where they proved none (the
+    sphere penetrates, is buried beyond ``reach``, or the grid proved it clear without a query). The bounded query
+    looks ``skin`` [m] beyond the radius so that a clear sphere learns by how much (the results are those of a
+    query bounded by the radius: the same closest face wins). A sphere the sign grid proves clear of the object by
+    its radius costs no mesh query at all (it changes no result: no face lies within the radius then, and the
+    centre is outside)."""
     pen = float(0.0)
     grad = wp.vec3(0.0)
+    clear = float(-1.0)
     if certainly_outside_by(grid, origin, cell, x, radius):
-        return pen, grad
-    q = closest_point(mesh, x, radius, winding)
+        return pen, grad, clear
+    q = closest_point(mesh, x, radius + skin, winding)
     if q.result:
         cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
         diff = x - cp
@@ -142,18 +147,25 @@ def object_penetration_grad(mesh: wp.uint64, x: wp.vec3, radius: float, grid: wp
                 grad = -q.sign * diff / dist
             else:
                 grad = -wp.mesh_eval_face_normal(mesh, q.face)
-    elif in_grid(grid, origin, cell, x):
-        if not certainly_outside(grid, origin, cell, x):
-            deep = closest_point(mesh, x, reach, winding)
-            if deep.result:
-                if deep.sign < 0.0:
+        else:
+            clear = d  # outside, beyond the radius (within the skin)
+    else:
+        clear = radius + skin  # no surface that near: outside by that much, unless buried
+        if in_grid(grid, origin, cell, x):
+            if not certainly_outside(grid, origin, cell, x):
+                clear = -1.0
+                deep = closest_point(mesh, x, reach, winding)
+                if deep.result:
                     cp = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
                     diff = x - cp
                     dist = wp.length(diff)
-                    pen = radius + dist
-                    if dist > 1.0e-9:
-                        grad = diff / dist
-    return pen, grad
+                    if deep.sign < 0.0:
+                        pen = radius + dist
+                        if dist > 1.0e-9:
+                            grad = diff / dist
+                    else:
+                        clear = dist
+    return pen, grad, clear
 
 
 @wp.func

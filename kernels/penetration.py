@@ -188,16 +188,34 @@ def sphere_penetration_fused(
     grid_cell: float,  # [m] cell edge
     max_dist: float,
     winding: bool,
+    skin: float,  # [m] how far beyond its radius each sphere's query looks; 0 keeps no clearances
     # Inputs:
     sphere_pos_in: wp.array2d[wp.vec3],  # (n_grasp, S) [m]
     # Outputs:
     e_pen_out: wp.array[float],  # (n_grasp,) [m], accumulated
     d_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) dE/d sphere_pos
+    clear_pos_out: wp.array2d[wp.vec3],  # (n_grasp, S) [m] where each sphere's clearance was proved
+    clear_dist_out: wp.array2d[float],  # (n_grasp, S) [m] that clearance (a signed-distance lower bound), < 0: none
 ):
-    """``sphere_penetration`` and its gradient in one pass, so the backward pass repeats no mesh query."""
+    """``sphere_penetration`` and its gradient in one pass, so the backward pass repeats no mesh query.
+
+    A sphere remembers the clearance its last query proved (the signed distance at that centre is at least
+    ``clear_dist``) and makes no query while that still proves it clear where it is now: the signed distance is
+    1-Lipschitz, so it exceeds ``clear_dist - |x - clear_pos|``. The results are unchanged; what the queries of the
+    spheres hovering near a dense surface cost is paid once every few steps (benchmarks/RESULTS.md). A clearance
+    is a fact about the object alone, so it stays true across steps, batches and resets."""
     g, s = wp.tid()
-    pen, grad = object_penetration_grad(mesh, sphere_pos_in[g, s], sphere_radius[s], grid, grid_origin, grid_cell,
-                                        max_dist, winding)
+    x = sphere_pos_in[g, s]
+    radius = sphere_radius[s]
+    if skin > 0.0:
+        if clear_dist_out[g, s] - wp.length(x - clear_pos_out[g, s]) > radius + 1.0e-6:  # 1 um for rounding
+            d_pos_out[g, s] = wp.vec3(0.0)
+            return
+    pen, grad, clear = object_penetration_grad(mesh, x, radius, grid, grid_origin, grid_cell, max_dist, winding,
+                                               skin)
+    if clear > 0.0:
+        clear_pos_out[g, s] = x
+        clear_dist_out[g, s] = clear
     if pen > 0.0:
         wp.atomic_add(e_pen_out, g, pen)
     d_pos_out[g, s] = grad

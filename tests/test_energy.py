@@ -354,6 +354,36 @@ def test_sign_grid_matches_trimesh_and_covers_the_box(device):
     np.testing.assert_allclose(grid.reshape(-1), ref, atol=1e-5)
 
 
+def test_sphere_clearances_change_no_result_and_spare_queries(shadow, device):
+    """E_pen's hand spheres remember the clearance their last query proved and skip queries it still proves: over a
+    sequence of poses closing in on a sphere, E_pen and its gradient are bit for bit those of no clearances kept
+    (GraspEnergy.sphere_skin 0), and at the end a good share of the spheres skip their query."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    n = 4
+    # the hands close in on the sphere step by step (1-2 mm a step), so that spheres proved clear come to penetrate
+    poses = [_poses(shadow, mesh, n, pull_in) for pull_in in np.linspace(0.62, 0.40, 12)]
+    contacts = wp.array(np.array([[3, 40, 77, 130]] * n, dtype=np.int32), dtype=int, device=device)
+    energies = {}
+    # a coarse sign grid (4 cells) proves few spheres clear, so that the clearances carry the load
+    pts = trimesh.sample.sample_surface(mesh, 400, seed=0)[0]
+    obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device, grid_cells=4)
+    for skin in (0.0, 0.004):
+        E = GraspEnergy(HandArrays.upload(shadow, device), obj, n, 4, _terms_with(Penetration()))
+        E.sphere_skin = skin
+        energies[skin] = E
+    assert not energies[0.004].obj.winding  # a closed mesh: the clearances are on
+    for pose in poses:
+        out = {skin: _value_and_summed_gradient(E, pose, contacts, "E_pen") for skin, E in energies.items()}
+        np.testing.assert_array_equal(out[0.004][0], out[0.0][0])
+        np.testing.assert_array_equal(out[0.004][1], out[0.0][1])
+    assert out[0.0][0].max() > 1e-3  # spheres penetrate: not vacuous
+    E = energies[0.004]
+    buffers = E.term_buffers["E_pen"]
+    x, r = E.sphere_pos.numpy(), E.hand.sphere_radius.numpy()[None]
+    spared = buffers["sphere_clear_dist"].numpy() - np.linalg.norm(x - buffers["sphere_clear_pos"].numpy(), axis=2)
+    assert (spared > r + 1e-6).mean() > 0.3, (spared > r + 1e-6).mean()
+
+
 def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
     """The grid only skips the buried-sphere query where it proves a sphere outside: sphere depths with the real
     grid equal those with a grid that proves nothing, for spheres inside, outside and straddling a non-convex
