@@ -171,3 +171,16 @@ def test_cold_compile_is_detected(tmp_path):
         assert packages_cached(("newton",))
     finally:
         wp.config.kernel_cache_dir = saved
+
+
+def test_the_warm_up_loads_every_kernel_module_of_synthesis():
+    """compile_kernels covers every module of kernels/ but validation's, so a new kernel module cannot be missed
+    (its compile would then come as an unannounced silence in the middle of a run)."""
+    import pkgutil
+
+    import dgn_warp.kernels
+    from dgn_warp.warmup import _synthesis_modules
+
+    every = {m.name for m in pkgutil.iter_modules(dgn_warp.kernels.__path__)}
+    warmed = {m.__name__.rsplit(".", 1)[-1] for m in _synthesis_modules()}
+    assert warmed == every - {"validation"}, every - {"validation"} - warmed
