@@ -1,12 +1,14 @@
-"""Where a synthesis step's time goes on CUDA: each kernel's share of the step, from Warp's CUDA activity timing.
+"""Where a synthesis step's time goes: each kernel's share of the step.
 
     python benchmarks/step_profile.py --device cuda --batch 16384 --steps 20
+    python benchmarks/step_profile.py --device cpu --batch 64 --steps 100 --warmup 3000
 
-The batch first runs warm-up steps as a CUDA graph (so the hands reach the object and the work per kernel is that
-of a real run), then ``--steps`` steps launched kernel by kernel under ``wp.timing_begin``, which times every
-kernel launch with CUDA events. Kernels are summed by name over the timed steps (a backward launch is the same
-kernel's adjoint) and printed per step, largest first, with each one's share of the kernel time and the
-graph-replayed step's wall time measured in the same run beside it.
+The batch first runs warm-up steps (on CUDA as a graph), so the hands reach the object and the work per kernel is
+that of a real run. Then ``--steps`` steps are launched kernel by kernel and each launch is timed: on CUDA by
+``wp.timing_begin`` (CUDA events), on the CPU by a wall-clock timer around ``wp.launch`` (a CPU launch runs to
+completion before it returns; an adjoint launch is listed as "(adjoint)"). Kernels are summed by name over the timed
+steps and printed per step, largest first, with each one's share of the kernel time and the step's wall time
+measured in the same run beside it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,23 @@ from __future__ import annotations
 import time
 
 from dgn_warp.cli.common import Parser, device_arg, non_negative_int, positive_int, run_script
-from dgn_warp.errors import InputError
+
+
+def timed_cpu_launches(wp, per_kernel: dict[str, list[float]]):
+    """Wrap ``wp.launch`` so that every launch adds its wall time [ms] and a count to ``per_kernel[name]``; returns
+    the function that undoes it."""
+    launch = wp.launch
+
+    def timed(kernel, *args, **kwargs):
+        t = time.perf_counter()
+        out = launch(kernel, *args, **kwargs)
+        row = per_kernel.setdefault(kernel.key + (" (adjoint)" if kwargs.get("adjoint") else ""), [0.0, 0])
+        row[0] += (time.perf_counter() - t) * 1e3
+        row[1] += 1
+        return out
+
+    wp.launch = timed
+    return lambda: setattr(wp, "launch", launch)
 
 
 def main() -> None:
@@ -32,9 +50,6 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     device = wp.get_device(a.device)
-    if not device.is_cuda:
-        raise InputError(f"--device {a.device}", "step_profile.py needs a CUDA device (Warp's activity timing "
-                         "times CUDA launches only)")
     from dgn_warp.annealing import Annealer, AnnealingConfig
     from dgn_warp.grasp_energy import GraspEnergy
     from dgn_warp.hand_arrays import HandArrays
@@ -67,23 +82,29 @@ def main() -> None:
 
     opt.step(captured=False)  # the first eager launch of each kernel outside a graph, untimed
     wp.synchronize_device(device)
-    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+    per_kernel: dict[str, list[float]] = {}  # name: [ms summed over the timed steps, launches]
+    if device.is_cuda:
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+    else:
+        undo = timed_cpu_launches(wp, per_kernel)
     t = time.perf_counter()
     for _ in range(a.steps):
         opt.step(captured=False)
     wp.synchronize_device(device)
     eager_ms = (time.perf_counter() - t) / a.steps * 1e3
-    results = wp.timing_end()
-
-    per_kernel: dict[str, list[float]] = {}
-    for r in results:
-        row = per_kernel.setdefault(r.name, [0.0, 0])
-        row[0] += r.elapsed / a.steps  # [ms] per step
-        row[1] += 1
+    if device.is_cuda:
+        for r in wp.timing_end():
+            row = per_kernel.setdefault(r.name, [0.0, 0])
+            row[0] += r.elapsed
+            row[1] += 1
+    else:
+        undo()
+    per_kernel = {k: [ms / a.steps, count] for k, (ms, count) in per_kernel.items()}  # [ms] per step
     total = sum(ms for ms, _ in per_kernel.values())
     print(f"device: {device.name}   object: {a.object}   batch: {n}   warm-up steps: {a.warmup}   "
           f"timed steps: {a.steps}")
-    print(f"step wall time: {graph_ms:.2f} ms as a CUDA graph, {eager_ms:.2f} ms launched one by one; "
+    graph = "as a CUDA graph" if device.is_cuda else "in the annealer's own loop"
+    print(f"step wall time: {graph_ms:.2f} ms {graph}, {eager_ms:.2f} ms launched one by one; "
           f"timed activity: {total:.2f} ms per step")
     print(f"{'activity':<48} {'launches/step':>13} {'ms/step':>9} {'share':>7} {'ns/grasp':>9}")
     for name, (ms, count) in sorted(per_kernel.items(), key=lambda kv: -kv[1][0]):

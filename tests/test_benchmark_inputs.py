@@ -30,7 +30,7 @@ CASES = [
     ("q1_cost.py", ["--num", "0"], "--num"),
     ("q1_cost.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
-    ("step_profile.py", ["--device", "cpu"], "--device cpu"),
+    ("step_profile.py", ["--steps", "0"], "--steps"),
     ("step_profile.py", ["--batch", "0"], "--batch"),
     ("synthesis_throughput.py", ["--batches", "8,0"], "--batches"),
     ("synthesis_throughput.py", ["--object", "no_such_object"], "no_such_object"),
@@ -98,3 +98,19 @@ def test_end_to_end_without_q1_validates_and_leaves_q1_out():
     # seed 0 keeps 9 of 16 (6 of 16 at the lower bounds of .ci/lower-bounds.txt, whose runs take other paths)
     assert float(row["filter %"]) > 0 and float(row["valid. s"]) > 0
     assert 0.0 <= float(row["strict %"]) <= 100.0
+
+
+def test_step_profile_times_every_kernel_of_a_cpu_step():
+    """`step_profile.py --device cpu`: one row per kernel launched in a step, adjoints apart, the shares summing to
+    100 %, and the synthesis step's own kernels among them."""
+    p = subprocess.run([sys.executable, str(BENCHMARKS / "step_profile.py"), "--device", "cpu", "--batch", "4",
+                        "--steps", "3", "--warmup", "5"], capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ))
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("activity")) + 1
+    rows = {line[:48].strip(): line[48:].split() for line in lines[start:] if line.strip()}
+    for name in ("self_penetration_fused", "sphere_penetration_fused", "reverse_penetration_fused",
+                 "forward_kinematics", "forward_kinematics (adjoint)", "closest_faces"):
+        assert name in rows, sorted(rows)
+    assert sum(float(r[2].rstrip("%")) for r in rows.values()) == pytest.approx(100, abs=0.5)
