@@ -15,7 +15,7 @@ import warp as wp
 from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm, check_terms
 from dgn_warp.hand_arrays import HandArrays
 from dgn_warp.kernels import energy as energy_kernels
-from dgn_warp.kernels import contact_queries, fk, penetration
+from dgn_warp.kernels import contact_queries, energy_sum, fk, penetration
 from dgn_warp.object_arrays import ObjectArrays
 
 
@@ -61,16 +61,18 @@ class GraspEnergy:
         # away from the surface of an open mesh, so the distance bound that the clearance rests on does not hold.
         self.sphere_skin = 0.0 if obj.winding else 0.004
         self.surface_reach = 0.01  # [m] the surface samples' query radius: deeper, the spheres are in the object too
-        self.values = {t.name: z(n_grasp) for t in self.terms}
+        # (T, n_grasp) every term's values, a row per term in the terms' order; values[name] is that term's row
+        self.term_values = z((len(self.terms), n_grasp))
+        self.values = {t.name: self.term_values[i] for i, t in enumerate(self.terms)}
+        self.term_weights = wp.array(np.array([t.weight for t in self.terms], np.float32), dtype=float, device=dev)
         self.term_buffers = {t.name: t.buffers(self) for t in self.terms}
         self.energy = z(n_grasp)
         self.ones = wp.ones(n_grasp, dtype=float, device=dev)
-        self._accumulated = (self.force_sum, self.torque_sum, *self.values.values(), self.energy)
+        self._accumulated = (self.force_sum, self.torque_sum, self.term_values)
 
     def device_arrays(self):
         """Every device array this energy holds (for memory accounting)."""
-        yield from (v for v in vars(self).values() if isinstance(v, wp.array))
-        yield from self.values.values()
+        yield from (v for v in vars(self).values() if isinstance(v, wp.array))  # term_values holds values' rows
         for buffers in self.term_buffers.values():
             yield from buffers.values()
 
@@ -107,9 +109,14 @@ class GraspEnergy:
                   outputs=[self.contact_pos, self.contact_dist, self.contact_normal, self.force_sum, self.torque_sum])
         for t in self.terms:
             t.launch(self, self.values[t.name], self.term_buffers[t.name], pose, contact_idx, tape)
-        for t in self.terms:  # in the terms' order: it fixes the float rounding of the sum
-            wp.launch(energy_kernels.add_weighted, dim=n, device=dev, inputs=[t.weight, self.values[t.name]],
-                      outputs=[self.energy])
+        wp.launch(energy_sum.weighted_sum, dim=n, device=dev, inputs=[self.term_weights, self.term_values],
+                  outputs=[self.energy], record_tape=False)  # its gradient is recorded below
+        if tape is not None:
+            def sum_backward():
+                wp.launch(energy_sum.weighted_sum_adjoint, dim=(len(self.terms), n), device=dev,
+                          inputs=[self.term_weights, self.energy.grad], outputs=[self.term_values.grad])
+
+            tape.record_func(sum_backward, arrays=[self.energy, self.term_values])
         return self.energy
 
     def terms_numpy(self) -> dict[str, np.ndarray]:

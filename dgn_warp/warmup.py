@@ -11,11 +11,11 @@ import warp as wp
 def _synthesis_modules():
     # every kernel module of synthesis, its options' included (contact_forces: ForceClosure.friction / force_ratio);
     # kernels/validation.py is validation's, which Newton's compile dwarfs
-    from dgn_warp.kernels import (annealing, contact_forces, contact_queries, energy, fk, geometry, object_sdf,
-                                  penetration, self_penetration)
+    from dgn_warp.kernels import (annealing, contact_forces, contact_queries, energy, energy_sum, fk, geometry,
+                                  object_sdf, penetration, self_penetration)
 
     return (geometry, fk, object_sdf, contact_queries, energy, penetration, self_penetration, contact_forces,
-            annealing)
+            energy_sum, annealing)
 
 
 def compile_kernels(device=None) -> None:

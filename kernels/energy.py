@@ -265,16 +265,3 @@ def joint_couplings(
     err = wp.abs(pose_in[g, POSE_JOINTS + follower[c]] - ratio[c] * pose_in[g, POSE_JOINTS + leader[c]]) - tolerance[c]
     if err > 0.0:
         wp.atomic_add(e_joints_out, g, err)
-
-
-@wp.kernel
-def add_weighted(
-    # Model:
-    weight: float,
-    # Inputs:
-    term_in: wp.array[float],  # (n_grasp,) one term's values
-    # Outputs:
-    energy_out: wp.array[float],  # (n_grasp,), accumulated: E = sum over terms of weight * term
-):
-    g = wp.tid()
-    wp.atomic_add(energy_out, g, weight * term_in[g])
