@@ -213,7 +213,7 @@ def sphere_penetration_fused(
             return
     pen, grad, clear = object_penetration_grad(mesh, x, radius, grid, grid_origin, grid_cell, max_dist, winding,
                                                skin)
-    if clear > 0.0:
+    if skin > 0.0 and clear > 0.0:  # with no skin the clearances are never read
         clear_pos_out[g, s] = x
         clear_dist_out[g, s] = clear
     if pen > 0.0:
