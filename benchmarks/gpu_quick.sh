@@ -6,8 +6,20 @@
 #   call 1 (carry [".gpu/p0"]):  mkdir -p /tmp/gpu-parts && cp .gpu/p0/gpart.0 /tmp/gpu-parts/
 #   call 2 (carry [".gpu/p1"]):  bash benchmarks/gpu_quick.sh run         (logs under $OUT as it goes)
 #   call 3 (carry [".gpu/p2"]):  bash benchmarks/gpu_quick.sh e2e         (end to end with validation, no Q1)
+#   or, on a budget of under 4 minutes, call 2 as:  bash benchmarks/gpu_quick.sh mini
 # Calls follow each other within the machine's 30 s idle release: /tmp/site lasts only while it stays warm.
 set -uo pipefail
+unpack() {  # the two synthesis parts into /tmp/site, and the checkout mirrored as an installed dgn_warp
+  OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/site
+  cat /tmp/gpu-parts/gpart.0 .gpu/p1/gpart.1 | xz -d -T4 | tar x -C /tmp/site
+  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p1/manifold3d-*.whl
+  # the package-dir mapping (kernels/, hands/, stages/ -> dgn_warp.*) mirrored with links; pytest runs with -P so
+  # the checkout's own dgn_warp/ does not hide the mirror
+  mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
+  for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
+  export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+  { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; date -u; } > "$OUT/gpu.txt" 2>&1
+}
 case ${1:-} in
   pack)
     set -e
@@ -32,17 +44,22 @@ case ${1:-} in
     cp "$tmp"/whl2/*.whl .gpu/p2/
     grep -qx '/.gpu/' .git/info/exclude 2>/dev/null || echo '/.gpu/' >> .git/info/exclude
     du -sh .gpu/p0 .gpu/p1 .gpu/p2 ;;
+  mini)
+    # under three minutes of device time: the step's CUDA throughput (no baseline), then the CUDA cases of the two
+    # tests whose CUDA fixes had not yet run on a GPU
+    unpack
+    timeout "${CUDA_LIMIT:-75}" python3 -P benchmarks/synthesis_throughput.py --device cuda --batches 16384,65536 \
+      --steps 30 --warmup 30 --no-cold > "$OUT/cuda_tp.txt" 2>&1
+    echo "cuda rc=$?" >> "$OUT/cuda_tp.txt"
+    timeout "${TEST_LIMIT:-60}" python3 -P -m pytest -q -p no:cacheprovider \
+      "tests/test_annealing.py::test_refinement_off_leaves_the_run_bit_identical" \
+      "tests/test_synthesis.py::test_end_to_end_kept_grasps_touch_and_do_not_penetrate" -k cuda --durations=5 \
+      > "$OUT/cuda_tests.txt" 2>&1
+    echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
+    cat "$OUT"/gpu.txt "$OUT"/cuda_tp.txt "$OUT"/cuda_tests.txt ;;
   run)
-    OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/site
-    cat /tmp/gpu-parts/gpart.0 .gpu/p1/gpart.1 | xz -d -T4 | tar x -C /tmp/site
-    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p1/manifold3d-*.whl
-    # the package-dir mapping (kernels/, hands/, stages/ -> dgn_warp.*) mirrored with links; pytest runs with -P so
-    # the checkout's own dgn_warp/ does not hide the mirror
-    mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
-    for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
-    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    unpack
     BASE=${BASE:-gpu_base}
-    { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; date -u; } > "$OUT/gpu.txt" 2>&1
     ( timeout 200 python3 -P benchmarks/synthesis_throughput.py --device cpu --batches 16,64 --steps 10 --warmup 20 \
         --no-cold > "$OUT/cpu_tp.txt" 2>&1 ) &
     if [ -d "${BASE:-gpu_base}" ]; then  # a baseline tree (git archive of an earlier commit), timed in the same run
@@ -83,5 +100,5 @@ case ${1:-} in
       > "$OUT/cuda_validation_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_validation_tests.txt"
     cat "$OUT"/e2e_cuda.txt "$OUT"/cuda_validation_tests.txt ;;
-  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run|e2e" >&2; exit 2 ;;
+  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run|mini|e2e" >&2; exit 2 ;;
 esac
