@@ -31,3 +31,11 @@ class SynthesisConfig:
 
     def replace(self, **changes) -> "SynthesisConfig":
         return dataclasses.replace(self, **changes)
+
+    def with_term(self, name: str, **changes) -> "SynthesisConfig":
+        """This config with the fields ``changes`` of its energy term ``name`` replaced, e.g.
+        ``with_term("E_fc", friction=0.5)``; ValueError for a name it has not (or a term's own check)."""
+        if name not in {t.name for t in self.terms}:
+            raise ValueError(f"no energy term {name!r}; the terms are {', '.join(t.name for t in self.terms)}")
+        return self.replace(terms=tuple(dataclasses.replace(t, **changes) if t.name == name else t
+                                        for t in self.terms))

@@ -199,6 +199,7 @@ def _cases(f, ro):
         "synth-text-steps": s("--steps", "x", needle="--steps"),
         "synth-zero-batch": s("--batch-size", "0", needle="--batch-size"),
         "synth-zero-closure-friction": s("--closure-friction", "0", needle="--closure-friction"),
+        "synth-negative-fc-friction": s("--fc-friction", "-0.5", needle="--fc-friction"),
         "synth-bad-keep": s("--keep", "some", needle="--keep"),
         "synth-unknown-protocol": s("--validate", "--protocol", "bodex", needle="--protocol"),
         "synth-protocol-without-validate": s("--protocol", "strict", needle="--protocol"),

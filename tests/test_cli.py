@@ -107,6 +107,27 @@ def test_tiny_synth_run_writes_a_valid_stage(tmp_path):
     assert np.isnan(grasps.closure_q1).all()
 
 
+def test_synth_fc_friction_is_the_gravity_form_of_e_fc(tmp_path):
+    """--fc-friction MU runs SynthesisConfig.with_term("E_fc", friction=MU): the stage's poses and E_fc equal the
+    library's run with that config (a deterministic CPU run), and differ from the default energy's."""
+    import dgn_warp as dgn
+    from dgn_warp.stages import read_grasp_stage
+
+    out = tmp_path / "fc.usda"
+    rc, so, se = run_cli("synth", "--object", "box", "--num", "4", "--seed", "2", "--steps", "60",
+                         "--fc-friction", "0.5", "--out", str(out), "--quiet")
+    assert rc == 0, se
+    assert "E_fc with gravity loads, friction 0.5" in so
+    stored = read_grasp_stage(str(out)).grasps
+    hand, obj = dgn.load_hand("shadow", visuals=False), dgn.load_object("box", scale=0.1)
+    base = dgn.SynthesisConfig(num_grasps=4, seed=2, annealing=dgn.AnnealingConfig(steps=60))
+    gravity = dgn.synthesize(hand, obj, base.with_term("E_fc", friction=0.5), device="cpu", progress=False).grasps
+    plain = dgn.synthesize(hand, obj, base, device="cpu", progress=False).grasps
+    np.testing.assert_allclose(stored.joint_positions, gravity.joint_positions, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(stored.terms["E_fc"], gravity.terms["E_fc"], rtol=1e-5, atol=1e-7)
+    assert not np.allclose(gravity.joint_positions, plain.joint_positions, atol=1e-4)
+
+
 def test_synth_closure_friction_reaches_the_filter(tmp_path):
     """--closure-friction MU is FilterConfig(closure_friction=MU): the summary reports the test and the stage
     records Q1 on exactly the grasps it tested (those passing the other tests)."""

@@ -357,6 +357,37 @@ def test_the_closure_test_runs_in_every_job_is_recorded_and_must_match_on_resume
         assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "closure_friction" in err[0], err
 
 
+def test_the_gravity_form_of_e_fc_runs_in_every_job_and_must_match_on_resume(tmp_path, capsys):
+    """`dataset --fc-friction 0.5`: each job synthesizes with ForceClosure(friction=0.5) (its stage equals
+    `synth --fc-friction 0.5`'s library run), the records carry the friction, and resuming without it is refused
+    in one line naming fc_friction."""
+    import dgn_warp as dgn
+    from dgn_warp.pipeline.synthesizer import Synthesizer
+    from dgn_warp.stages import read_grasp_stage
+
+    out = str(tmp_path / "gravity")
+    settings = ["--scales", "0.1", "--grasps", "4", "--steps", "60", "--seed", "2", "--quiet"]
+    rc = cli_main(["dataset", "box", "--out", out, *settings, "--fc-friction", "0.5"])
+    assert rc == 0, capsys.readouterr().err
+    records = dataset_records.read_records(out)
+    assert [r["settings"]["fc_friction"] for r in records.values()] == [0.5]
+    stored = read_grasp_stage(os.path.join(out, records["box_scale0.1"]["stage"])).grasps
+    hand, obj = dgn.load_hand("shadow", visuals=False), dgn.load_object("box", scale=0.1)
+    base = dgn.SynthesisConfig(num_grasps=4, seed=2, annealing=dgn.AnnealingConfig(steps=60))
+    runs = {mu: Synthesizer(hand, obj, base if mu is None else base.with_term("E_fc", friction=mu), device="cpu",
+                            code="box").run(progress=False).grasps for mu in (None, 0.5)}
+    np.testing.assert_allclose(stored.joint_positions, runs[0.5].joint_positions, rtol=0, atol=1e-6)
+    assert not np.allclose(stored.joint_positions, runs[None].joint_positions, atol=1e-4)
+    rc = cli_main(["dataset", "box", "--out", out, *settings])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "fc_friction" in err[0], err
+
+
+def test_fc_friction_is_checked_before_any_run():
+    with pytest.raises(ValueError, match="fc_friction"):
+        dataset_config.DatasetConfig(fc_friction=-0.5)
+
+
 def test_closure_friction_is_checked_before_any_run():
     with pytest.raises(ValueError, match="closure_friction"):
         dataset_config.DatasetConfig(closure_friction=0.0)

@@ -32,6 +32,9 @@ def add_dataset_parser(sub) -> None:
     d.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json")
     d.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
                    help="filter also on force closure, as dgn-warp synth --closure-friction (default: off)")
+    d.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
+                   help="E_fc also scores holding against gravity with friction MU, as dgn-warp synth --fc-friction "
+                        "(default: off)")
     d.add_argument("--device", default="cpu", help="cpu, cuda (every visible GPU) or cuda:N")
     d.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the jobs as Ray tasks: auto (the running cluster), local (start one here) or an "
@@ -50,7 +53,7 @@ def cmd_dataset(a) -> int:
     scales = None if given is None else parse_scales(given)  # None: sized for the hand (DatasetConfig.scales)
     config = DatasetConfig(scales=scales, grasps=a.grasps, steps=a.steps, seed=a.seed,
                            batch_size=a.batch_size, validate=a.validate, hand=a.hand,
-                           closure_friction=a.closure_friction)
+                           closure_friction=a.closure_friction, fc_friction=a.fc_friction)
     workers = parse_workers(a.workers)
     if workers is None:
         from dgn_warp.devices import resolve_device

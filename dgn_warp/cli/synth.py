@@ -36,6 +36,11 @@ def add_synth_parser(sub) -> None:
                    help="filter also on force closure: the contacts of every link touching the object must have "
                         "Q1 > 0 at friction MU, e.g. 0.5 (fewer grasps kept, more of them hold; 20-50 ms per tested "
                         "grasp on the host; default: off, the reference's filter)")
+    s.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
+                   help="E_fc also scores how well forces in friction cones (coefficient MU, e.g. 0.5) hold the "
+                        "object against gravity in 6 directions (ForceClosure.friction): on solid objects more of "
+                        "the kept grasps hold and fewer are kept; thin and flat objects lose most of theirs; ~1.5x "
+                        "the step time on the CPU (default: off, the reference's E_fc)")
     s.add_argument("--validate", action="store_true",
                    help="also validate the filter-passing grasps in Newton and store the results in the stage")
     s.add_argument("--protocol", choices=PROTOCOLS, default=None,
@@ -79,6 +84,8 @@ def cmd_synth(a) -> int:
     cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
                           annealing=AnnealingConfig(steps=a.steps),
                           filter=FilterConfig(closure_friction=a.closure_friction))
+    if a.fc_friction is not None:
+        cfg = cfg.with_term("E_fc", friction=a.fc_friction)
     t = time.perf_counter()
     if not kernels_cached(device):
         notice(f"compiling kernels, first run only ({device})")
@@ -107,10 +114,11 @@ def cmd_synth(a) -> int:
     sel = passed if n_pass else np.ones(len(g), bool)
     which = "passed" if n_pass else "all"
     tm = result.timings  # [s]
+    fc_note = "" if a.fc_friction is None else f"; E_fc with gravity loads, friction {a.fc_friction:g}"
     rows = [
         ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
         ("device", str(result.device)),
-        ("grasps synthesized", f"{len(g)} ({a.steps} steps)"),
+        ("grasps synthesized", f"{len(g)} ({a.steps} steps{fc_note})"),
         ("passed filter", f"{n_pass} ({100.0 * n_pass / max(len(g), 1):.1f}%)"),
         *closure_rows(g, a.closure_friction),
         (f"mean E_fc ({which})", f"{float(np.mean(g.terms['E_fc'][sel])):.4f}"),

@@ -44,6 +44,9 @@ class DatasetConfig:
     # the filter's closure test (FilterConfig.closure_friction): keep a grasp only if the contacts of every link
     # touching the object have Q1 > 0 at this friction coefficient; None: off, the reference's filter
     closure_friction: float | None = checked(None, POSITIVE_OR_NONE)
+    # E_fc's gravity-load form (ForceClosure.friction): the friction coefficient of the contacts' cones; None: off,
+    # the reference's E_fc
+    fc_friction: float | None = checked(None, POSITIVE_OR_NONE)
 
     def __post_init__(self):
         check_fields(self)
@@ -69,6 +72,8 @@ class DatasetConfig:
                     "hand": hand, "hand_sha256": spec_hash, "dgn_warp_version": __version__}
         if self.closure_friction is not None:  # recorded only when on, so datasets made without it still resume
             settings["closure_friction"] = self.closure_friction
+        if self.fc_friction is not None:  # likewise
+            settings["fc_friction"] = self.fc_friction
         return settings
 
 

@@ -83,6 +83,8 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
     cfg = SynthesisConfig(num_grasps=config.grasps, batch_size=config.batch_size, seed=config.seed,
                           annealing=AnnealingConfig(steps=config.steps),
                           filter=FilterConfig(closure_friction=config.closure_friction))
+    if config.fc_friction is not None:
+        cfg = cfg.with_term("E_fc", friction=config.fc_friction)
     t = time.perf_counter()
     result = Synthesizer(hand, obj, cfg, device=wp.get_device(device), code=job.object_code).run(progress=False)
     t_synth = time.perf_counter() - t
