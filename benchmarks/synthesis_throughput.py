@@ -1,8 +1,11 @@
 """Synthesis throughput: grasp-steps per second over a sweep of batch sizes, on the device given.
 
     python benchmarks/synthesis_throughput.py --device cpu --batches 8,16,32,64 --steps 60
+    python benchmarks/synthesis_throughput.py --device cpu --batches 64 --fc-friction 0.5   # what the option costs
 
-Prints one table. The cold kernel compile time is measured separately, in a subprocess with an empty Warp kernel
+Prints one table. With ``--fc-friction MU`` every batch is also timed with E_fc's gravity form
+(``ForceClosure(friction=MU)``, ``dgn-warp synth --fc-friction``) from the same initial state, and its step time
+is given against the default energy's, measured just before it in the same run. The cold kernel compile time is measured separately, in a subprocess with an empty Warp kernel
 cache; the timed steps run after warm-up, so they exclude compilation (and, on CUDA, graph capture). Speed-ups
 are reported against the smallest batch measured in the same run.
 """
@@ -15,7 +18,8 @@ import sys
 import tempfile
 import time
 
-from dgn_warp.cli.common import Parser, device_arg, non_negative_int, positive_int, positive_int_list, run_script
+from dgn_warp.cli.common import (Parser, device_arg, non_negative_int, positive_float, positive_int, positive_int_list,
+                                 run_script)
 
 
 def cold_compile_seconds(device: str) -> float:
@@ -37,6 +41,8 @@ def main() -> None:
     ap.add_argument("--warmup", type=non_negative_int, default=300,
                     help="untimed steps first, so the hands reach the object")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile measurement")
+    ap.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
+                    help="also time each batch with E_fc's gravity form at this friction (ForceClosure.friction)")
     a = ap.parse_args()
 
     import numpy as np
@@ -44,6 +50,7 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.annealing import Annealer, AnnealingConfig
+    from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure
     from dgn_warp.grasp_energy import GraspEnergy
     from dgn_warp.object_arrays import ObjectArrays
     from dgn_warp.hand_arrays import HandArrays
@@ -67,10 +74,14 @@ def main() -> None:
     print(f"device: {name}   object: {a.object}   warm-up steps: {a.warmup}   timed steps: {a.steps}")
     if cold is not None:
         print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
-    base = None
-    for n in a.batches:
-        energy = GraspEnergy(hand_arrays, obj_arrays, n)
-        opt = Annealer(energy, AnnealingConfig(steps=6000))
+    energies = {"default": DEFAULT_TERMS}
+    if a.fc_friction is not None:
+        energies["gravity"] = tuple(ForceClosure(friction=a.fc_friction) if isinstance(t, ForceClosure) else t
+                                    for t in DEFAULT_TERMS)
+
+    def time_batch(n, terms):
+        """(first step [s], seconds per step) of n grasps with these energy terms, after the warm-up."""
+        opt = Annealer(GraspEnergy(hand_arrays, obj_arrays, n, 4, terms), AnnealingConfig(steps=6000))
         keys = GraspKeys.of(0, np.arange(n))
         opt.reset(initial_poses(hand, PalmAnchors.build(obj, n, seed=0), keys),
                   keys.integers(Stream.INITIAL_CONTACTS, 4, len(hand.contact_link)), keys)
@@ -85,12 +96,21 @@ def main() -> None:
         for _ in range(a.steps):
             opt.step()
         wp.synchronize_device(device)
-        dt = (time.perf_counter() - t) / a.steps
+        return first, (time.perf_counter() - t) / a.steps
+
+    base = None
+    for n in a.batches:
+        first, dt = time_batch(n, energies["default"])
         if base is None:
             base = (n, dt / n)  # seconds per grasp-step at the first batch
-            print(f"{'batch':>6} {'first step s':>13} {'ms/step':>9} {'grasp-steps/s':>14} {'vs batch ' + str(n):>12}")
-        print(f"{n:>6} {first:>13.2f} {dt * 1000:>9.2f} {n / dt:>14.0f} {base[1] / (dt / n):>11.2f}x", flush=True)
-
+            extra = "" if len(energies) == 1 else f" {'gravity ms/step':>16} {'gravity x default':>18}"
+            print(f"{'batch':>6} {'first step s':>13} {'ms/step':>9} {'grasp-steps/s':>14} "
+                  f"{'vs batch ' + str(n):>12}{extra}")
+        line = f"{n:>6} {first:>13.2f} {dt * 1000:>9.2f} {n / dt:>14.0f} {base[1] / (dt / n):>11.2f}x"
+        if "gravity" in energies:
+            dt_gravity = time_batch(n, energies["gravity"])[1]
+            line += f" {dt_gravity * 1000:>16.2f} {dt_gravity / dt:>17.2f}x"
+        print(line, flush=True)
 
 if __name__ == "__main__":
     run_script(main)

@@ -34,6 +34,7 @@ CASES = [
     ("step_profile.py", ["--batch", "0"], "--batch"),
     ("synthesis_throughput.py", ["--batches", "8,0"], "--batches"),
     ("synthesis_throughput.py", ["--object", "no_such_object"], "no_such_object"),
+    ("synthesis_throughput.py", ["--fc-friction", "0"], "--fc-friction"),
     ("validation_throughput.py", ["--worlds", "x"], "--worlds"),
     ("validation_throughput.py", ["--stage", "/no/such/stage.usda"], "stage.usda"),
     ("dataset_throughput.py", ["--seed", "x"], "--seed"),
@@ -114,3 +115,19 @@ def test_step_profile_times_every_kernel_of_a_cpu_step():
                  "forward_kinematics", "forward_kinematics (adjoint)", "closest_faces"):
         assert name in rows, sorted(rows)
     assert sum(float(r[2].rstrip("%")) for r in rows.values()) == pytest.approx(100, abs=0.5)
+
+
+def test_synthesis_throughput_times_the_gravity_form_beside_the_default():
+    """`synthesis_throughput.py --fc-friction 0.5`: each batch's row carries the gravity form's step time and its
+    ratio to the default energy's, both positive."""
+    p = subprocess.run([sys.executable, str(BENCHMARKS / "synthesis_throughput.py"), "--batches", "2,4", "--steps",
+                        "3", "--warmup", "2", "--no-cold", "--fc-friction", "0.5"], capture_output=True, text=True,
+                       timeout=600, env=dict(os.environ))
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.split()[:1] == ["batch"])
+    assert "gravity ms/step" in lines[header] and "gravity x default" in lines[header]
+    rows = [line.split() for line in lines[header + 1:]]
+    assert [r[0] for r in rows] == ["2", "4"]
+    for r in rows:
+        assert float(r[5]) > 0 and float(r[6].rstrip("x")) > 0, r
