@@ -334,20 +334,26 @@ def test_eval_and_convert_take_a_dataset_folder(reference, tmp_path, capsys):
     assert rc == 2 and len(err) == 1 and "--to" in err[0] and not (tmp_path / "g.npy").exists()
 
 
+def _dataset_on_the_box(out, settings, flag, value, field, capsys):
+    """`dgn-warp dataset box` into ``out`` with ``flag value``: its one record must carry ``field`` = value; returns
+    the job's stored grasps."""
+    from dgn_warp.stages import read_grasp_stage
+
+    rc = cli_main(["dataset", "box", "--out", out, *settings, flag, str(value)])
+    assert rc == 0, capsys.readouterr().err
+    records = dataset_records.read_records(out)
+    assert [r["settings"][field] for r in records.values()] == [value]
+    return read_grasp_stage(os.path.join(out, records["box_scale0.1"]["stage"])).grasps
+
+
 def test_the_closure_test_runs_in_every_job_is_recorded_and_must_match_on_resume(tmp_path, capsys):
     """`dataset --closure-friction 0.5`: each job's filter runs the closure test (its stage keeps exactly the grasps
     passing the other tests with Q1 > 0), the records carry the friction, and resuming the folder with another
     friction, or with the test off, is refused in one line naming closure_friction."""
-    from dgn_warp.stages import read_grasp_stage
-
     out = str(tmp_path / "closure")
     # the built-in box: at 16 x 1500 steps a few grasps pass the other tests (tests/test_synthesis.py)
     settings = ["--scales", "0.1", "--grasps", "16", "--steps", "1500", "--seed", "5", "--quiet"]
-    rc = cli_main(["dataset", "box", "--out", out, *settings, "--closure-friction", "0.5"])
-    assert rc == 0, capsys.readouterr().err
-    records = dataset_records.read_records(out)
-    assert [r["settings"]["closure_friction"] for r in records.values()] == [0.5]
-    g = read_grasp_stage(os.path.join(out, records["box_scale0.1"]["stage"])).grasps
+    g = _dataset_on_the_box(out, settings, "--closure-friction", 0.5, "closure_friction", capsys)
     tested = np.isfinite(g.closure_q1)
     assert tested.any(), "no grasp passed the other tests: the closure test did not run"
     np.testing.assert_array_equal(g.passed_filter, tested & (g.closure_q1 > 0))
@@ -358,20 +364,15 @@ def test_the_closure_test_runs_in_every_job_is_recorded_and_must_match_on_resume
 
 
 def test_the_gravity_form_of_e_fc_runs_in_every_job_and_must_match_on_resume(tmp_path, capsys):
-    """`dataset --fc-friction 0.5`: each job synthesizes with ForceClosure(friction=0.5) (its stage equals
-    `synth --fc-friction 0.5`'s library run), the records carry the friction, and resuming without it is refused
-    in one line naming fc_friction."""
+    """`dataset --fc-friction 0.5`: each job synthesizes with ForceClosure(friction=0.5) (its stage's poses equal
+    the library's run with that config and the job's object code, and not the default energy's), the records carry
+    the friction, and resuming without it is refused in one line naming fc_friction."""
     import dgn_warp as dgn
     from dgn_warp.pipeline.synthesizer import Synthesizer
-    from dgn_warp.stages import read_grasp_stage
 
     out = str(tmp_path / "gravity")
     settings = ["--scales", "0.1", "--grasps", "4", "--steps", "60", "--seed", "2", "--quiet"]
-    rc = cli_main(["dataset", "box", "--out", out, *settings, "--fc-friction", "0.5"])
-    assert rc == 0, capsys.readouterr().err
-    records = dataset_records.read_records(out)
-    assert [r["settings"]["fc_friction"] for r in records.values()] == [0.5]
-    stored = read_grasp_stage(os.path.join(out, records["box_scale0.1"]["stage"])).grasps
+    stored = _dataset_on_the_box(out, settings, "--fc-friction", 0.5, "fc_friction", capsys)
     hand, obj = dgn.load_hand("shadow", visuals=False), dgn.load_object("box", scale=0.1)
     base = dgn.SynthesisConfig(num_grasps=4, seed=2, annealing=dgn.AnnealingConfig(steps=60))
     runs = {mu: Synthesizer(hand, obj, base if mu is None else base.with_term("E_fc", friction=mu), device="cpu",
@@ -383,11 +384,7 @@ def test_the_gravity_form_of_e_fc_runs_in_every_job_and_must_match_on_resume(tmp
     assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "fc_friction" in err[0], err
 
 
-def test_fc_friction_is_checked_before_any_run():
-    with pytest.raises(ValueError, match="fc_friction"):
-        dataset_config.DatasetConfig(fc_friction=-0.5)
-
-
-def test_closure_friction_is_checked_before_any_run():
-    with pytest.raises(ValueError, match="closure_friction"):
-        dataset_config.DatasetConfig(closure_friction=0.0)
+@pytest.mark.parametrize("field,bad", [("closure_friction", 0.0), ("fc_friction", -0.5)])
+def test_frictions_are_checked_before_any_run(field, bad):
+    with pytest.raises(ValueError, match=field):
+        dataset_config.DatasetConfig(**{field: bad})
