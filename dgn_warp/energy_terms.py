@@ -76,7 +76,10 @@ class ForceClosure(EnergyTerm):
     bottle grasps of which 8 % held, against 61 %: benchmarks/RESULTS.md). The gradient holds each contact's push
     and friction force fixed, its direction turning with the normal. Here s is always 1 / the object's radius
     (``torque_radius`` is for the cancelling part): a load's torque about c matters as much as its force on
-    every object size."""
+    every object size. At friction 0.5 on every built-in hand (benchmarks/RESULTS.md, "The bar at `7e27d74`") more
+    of the kept grasps hold (74 % against 65 %), fewer are kept, and thin objects lose most of theirs; the step takes
+    1.4-1.6x as long on the CPU. ``dgn-warp synth --fc-friction MU`` and ``dgn-warp dataset --fc-friction MU``
+    set it."""
 
     name: ClassVar[str] = "E_fc"
     unit: ClassVar[str] = "1"
