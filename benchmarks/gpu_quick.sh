@@ -72,6 +72,10 @@ case ${1:-} in
     timeout "${CUDA_LIMIT:-200}" python3 -P benchmarks/synthesis_throughput.py --device cuda \
       --batches 1024,4096,16384,65536 --steps 50 --warmup 100 --no-cold > "$OUT/cuda_tp.txt" 2>&1
     echo "cuda rc=$?" >> "$OUT/cuda_tp.txt"
+    # what E_fc's gravity form (synth --fc-friction) costs on CUDA, against the default in the same run
+    timeout "${FC_LIMIT:-90}" python3 -P benchmarks/synthesis_throughput.py --device cuda --batches 16384 --steps 30 \
+      --warmup 30 --no-cold --fc-friction 0.5 > "$OUT/cuda_tp_fc.txt" 2>&1
+    echo "fc rc=$?" >> "$OUT/cuda_tp_fc.txt"
     # each kernel's share of a step (Warp's CUDA activity timing), and whether Nsight is on the machine
     { command -v nsys ncu; nvcc --version | tail -1; } > "$OUT/tools.txt" 2>&1
     timeout "${PROFILE_LIMIT:-120}" python3 -P benchmarks/step_profile.py --device cuda --batch 16384 --steps 20 \
@@ -86,7 +90,7 @@ case ${1:-} in
       > "$OUT/cuda_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
     wait
-    cat "$OUT"/tools.txt "$OUT"/cuda_tp_base.txt "$OUT"/cuda_tp.txt "$OUT"/step_profile.txt "$OUT"/cuda_tests.txt; tail -5 "$OUT"/cpu_tp.txt ;;
+    cat "$OUT"/tools.txt "$OUT"/cuda_tp_base.txt "$OUT"/cuda_tp.txt "$OUT"/cuda_tp_fc.txt "$OUT"/step_profile.txt "$OUT"/cuda_tests.txt; tail -5 "$OUT"/cpu_tp.txt ;;
   e2e)
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
     python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p2/*.whl
