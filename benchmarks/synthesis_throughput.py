@@ -5,9 +5,10 @@
 
 Prints one table. With ``--fc-friction MU`` every batch is also timed with E_fc's gravity form
 (``ForceClosure(friction=MU)``, ``dgn-warp synth --fc-friction``) from the same initial state, and its step time
-is given against the default energy's, measured just before it in the same run. The cold kernel compile time is measured separately, in a subprocess with an empty Warp kernel
-cache; the timed steps run after warm-up, so they exclude compilation (and, on CUDA, graph capture). Speed-ups
-are reported against the smallest batch measured in the same run.
+is given against the default energy's, measured just before it in the same run. The cold kernel compile time is
+measured separately, in a subprocess with an empty Warp kernel cache; the timed steps run after warm-up, so they
+exclude compilation (and, on CUDA, graph capture). Speed-ups are reported against the smallest batch measured in
+the same run.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     from dgn_warp.annealing import Annealer, AnnealingConfig
-    from dgn_warp.energy_terms import DEFAULT_TERMS, ForceClosure
+    from dgn_warp.config import SynthesisConfig
     from dgn_warp.grasp_energy import GraspEnergy
     from dgn_warp.object_arrays import ObjectArrays
     from dgn_warp.hand_arrays import HandArrays
@@ -74,10 +75,8 @@ def main() -> None:
     print(f"device: {name}   object: {a.object}   warm-up steps: {a.warmup}   timed steps: {a.steps}")
     if cold is not None:
         print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
-    energies = {"default": DEFAULT_TERMS}
-    if a.fc_friction is not None:
-        energies["gravity"] = tuple(ForceClosure(friction=a.fc_friction) if isinstance(t, ForceClosure) else t
-                                    for t in DEFAULT_TERMS)
+    default_terms = SynthesisConfig().terms
+    gravity_terms = None if a.fc_friction is None else SynthesisConfig().with_term("E_fc", friction=a.fc_friction).terms
 
     def time_batch(n, terms):
         """(first step [s], seconds per step) of n grasps with these energy terms, after the warm-up."""
@@ -100,17 +99,18 @@ def main() -> None:
 
     base = None
     for n in a.batches:
-        first, dt = time_batch(n, energies["default"])
+        first, dt = time_batch(n, default_terms)
         if base is None:
             base = (n, dt / n)  # seconds per grasp-step at the first batch
-            extra = "" if len(energies) == 1 else f" {'gravity ms/step':>16} {'gravity x default':>18}"
+            extra = "" if gravity_terms is None else f" {'gravity ms/step':>16} {'gravity x default':>18}"
             print(f"{'batch':>6} {'first step s':>13} {'ms/step':>9} {'grasp-steps/s':>14} "
                   f"{'vs batch ' + str(n):>12}{extra}")
         line = f"{n:>6} {first:>13.2f} {dt * 1000:>9.2f} {n / dt:>14.0f} {base[1] / (dt / n):>11.2f}x"
-        if "gravity" in energies:
-            dt_gravity = time_batch(n, energies["gravity"])[1]
+        if gravity_terms is not None:
+            dt_gravity = time_batch(n, gravity_terms)[1]
             line += f" {dt_gravity * 1000:>16.2f} {dt_gravity / dt:>17.2f}x"
         print(line, flush=True)
+
 
 if __name__ == "__main__":
     run_script(main)

@@ -29,6 +29,16 @@ class SynthesisConfig:
     def __post_init__(self):
         object.__setattr__(self, "terms", check_terms(self.terms))
 
+    @classmethod
+    def from_settings(cls, *, num_grasps: int, steps: int, seed: int, batch_size: int | None = None,
+                      closure_friction: float | None = None, fc_friction: float | None = None) -> "SynthesisConfig":
+        """The config of ``dgn-warp synth``'s settings, built here for synth and for every ``dgn-warp dataset``
+        job alike, so that a job's grasps are exactly synth's: ``closure_friction`` is
+        FilterConfig.closure_friction, ``fc_friction`` (None: off) E_fc's ForceClosure.friction."""
+        config = cls(num_grasps=num_grasps, batch_size=batch_size, seed=seed, annealing=AnnealingConfig(steps=steps),
+                     filter=FilterConfig(closure_friction=closure_friction))
+        return config if fc_friction is None else config.with_term("E_fc", friction=fc_friction)
+
     def replace(self, **changes) -> "SynthesisConfig":
         return dataclasses.replace(self, **changes)
 

@@ -100,6 +100,25 @@ def test_a_synthesis_config_needs_every_stored_term_once():
         SynthesisConfig(terms=(ForceClosure(weight=-1.0), *DEFAULT_TERMS[1:]))
 
 
+def test_with_term_replaces_one_terms_fields_and_checks_them():
+    """SynthesisConfig.with_term changes the named term only, in place in the order; an unknown name, or a value the
+    term refuses, is a ValueError. from_settings is synth's config: its fc_friction is that term's friction."""
+    config = SynthesisConfig().with_term("E_fc", friction=0.5, load=0.25)
+    assert [t.name for t in config.terms] == list(ENERGY_TERMS)
+    assert (config.terms[0].friction, config.terms[0].load) == (0.5, 0.25)
+    assert config.terms[1:] == DEFAULT_TERMS[1:]
+    with pytest.raises(ValueError, match="no energy term 'E_nope'"):
+        SynthesisConfig().with_term("E_nope", weight=2.0)
+    with pytest.raises(ValueError, match="friction"):
+        SynthesisConfig().with_term("E_fc", friction=-1.0)
+    settings = dict(num_grasps=8, steps=100, seed=3, batch_size=4, closure_friction=0.5)
+    plain = SynthesisConfig.from_settings(**settings)
+    gravity = SynthesisConfig.from_settings(**settings, fc_friction=0.6)
+    assert plain.terms == DEFAULT_TERMS and gravity == plain.with_term("E_fc", friction=0.6)
+    assert (plain.num_grasps, plain.annealing.steps, plain.seed, plain.batch_size, plain.filter.closure_friction) == (
+        8, 100, 3, 4, 0.5)
+
+
 def test_term_options_out_of_range_are_refused():
     from dgn_warp.energy_terms import Penetration
 

@@ -63,10 +63,8 @@ def closure_rows(g, friction) -> list[tuple[str, str]]:
 def cmd_synth(a) -> int:
     import numpy as np
 
-    from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
     from dgn_warp.devices import resolve_device
-    from dgn_warp.filter import FilterConfig
     from dgn_warp.hands import load_hand
     from dgn_warp.objects import load_object
     from dgn_warp.pipeline.synthesizer import Synthesizer
@@ -81,11 +79,8 @@ def cmd_synth(a) -> int:
     hand = load_hand(a.hand)
     obj = load_object(a.object, scale=hand.object_scale if a.scale is None else a.scale)
     t_load = time.perf_counter() - t_start
-    cfg = SynthesisConfig(num_grasps=a.num, batch_size=a.batch_size, seed=a.seed,
-                          annealing=AnnealingConfig(steps=a.steps),
-                          filter=FilterConfig(closure_friction=a.closure_friction))
-    if a.fc_friction is not None:
-        cfg = cfg.with_term("E_fc", friction=a.fc_friction)
+    cfg = SynthesisConfig.from_settings(num_grasps=a.num, steps=a.steps, seed=a.seed, batch_size=a.batch_size,
+                                        closure_friction=a.closure_friction, fc_friction=a.fc_friction)
     t = time.perf_counter()
     if not kernels_cached(device):
         notice(f"compiling kernels, first run only ({device})")

@@ -70,9 +70,7 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
     import numpy as np
     import warp as wp
 
-    from dgn_warp.annealing import AnnealingConfig
     from dgn_warp.config import SynthesisConfig
-    from dgn_warp.filter import FilterConfig
     from dgn_warp.objects import load_object
     from dgn_warp.pipeline.synthesizer import Synthesizer
     from dgn_warp.stages import write_grasp_stage
@@ -80,11 +78,9 @@ def _synthesize_job(job: Job, config: DatasetConfig, out: str, device: str) -> d
     hand = cached_hand(config.hand)
     compiled_for(device)
     obj = load_object(job.mesh, scale=job.scale)
-    cfg = SynthesisConfig(num_grasps=config.grasps, batch_size=config.batch_size, seed=config.seed,
-                          annealing=AnnealingConfig(steps=config.steps),
-                          filter=FilterConfig(closure_friction=config.closure_friction))
-    if config.fc_friction is not None:
-        cfg = cfg.with_term("E_fc", friction=config.fc_friction)
+    cfg = SynthesisConfig.from_settings(num_grasps=config.grasps, steps=config.steps, seed=config.seed,
+                                        batch_size=config.batch_size, closure_friction=config.closure_friction,
+                                        fc_friction=config.fc_friction)
     t = time.perf_counter()
     result = Synthesizer(hand, obj, cfg, device=wp.get_device(device), code=job.object_code).run(progress=False)
     t_synth = time.perf_counter() - t
