@@ -7,6 +7,9 @@
 #   call 2 (carry [".gpu/p1"]):  bash benchmarks/gpu_quick.sh run         (logs under $OUT as it goes)
 #   call 3 (carry [".gpu/p2"]):  bash benchmarks/gpu_quick.sh e2e         (end to end with validation, no Q1)
 #   or, on a budget of under 4 minutes, call 2 as:  bash benchmarks/gpu_quick.sh mini
+#   or, for E_fc's gravity form only, call 2 as:  bash benchmarks/gpu_quick.sh fc   (its step cost, its CUDA tests)
+#   call 3 with E2E_FC=0.5 also runs end to end with the gravity form (E2E_FC_LIMIT s); TEST_LIMIT=0 leaves the
+#   validation tests out, and a later call (no carry) runs them:  bash benchmarks/gpu_quick.sh vtests
 # Calls follow each other within the machine's 30 s idle release: /tmp/site lasts only while it stays warm.
 set -uo pipefail
 unpack() {  # the two synthesis parts into /tmp/site, and the checkout mirrored as an installed dgn_warp
@@ -57,6 +60,15 @@ case ${1:-} in
       > "$OUT/cuda_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
     cat "$OUT"/gpu.txt "$OUT"/cuda_tp.txt "$OUT"/cuda_tests.txt ;;
+  fc)
+    unpack
+    timeout "${FC_LIMIT:-120}" python3 -P benchmarks/synthesis_throughput.py --device cuda --batches 16384,65536 \
+      --steps 30 --warmup 30 --no-cold --fc-friction 0.5 > "$OUT/cuda_tp_fc.txt" 2>&1
+    echo "fc rc=$?" >> "$OUT/cuda_tp_fc.txt"
+    timeout "${TEST_LIMIT:-120}" python3 -P -m pytest -q -p no:cacheprovider tests/test_gravity_force_closure.py \
+      tests/test_synthesis.py tests/test_energy_terms.py -k cuda --durations=5 > "$OUT/cuda_tests.txt" 2>&1
+    echo "tests rc=$?" >> "$OUT/cuda_tests.txt"
+    cat "$OUT"/gpu.txt "$OUT"/cuda_tp_fc.txt "$OUT"/cuda_tests.txt ;;
   run)
     unpack
     BASE=${BASE:-gpu_base}
@@ -99,10 +111,20 @@ case ${1:-} in
     timeout "${E2E_LIMIT:-330}" python3 -P benchmarks/end_to_end.py --device cuda --no-q1 --worlds-per-batch 6144 \
       ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} > "$OUT/e2e_cuda.txt" 2>&1
     echo "e2e rc=$?" >> "$OUT/e2e_cuda.txt"
+    if [ -n "${E2E_FC:-}" ]; then  # the same rows with E_fc's gravity form, in the same run
+      timeout "${E2E_FC_LIMIT:-240}" python3 -P benchmarks/end_to_end.py --device cuda --no-q1 --worlds-per-batch 6144 \
+        ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} --fc-friction "$E2E_FC" > "$OUT/e2e_cuda_fc.txt" 2>&1
+      echo "e2e fc rc=$?" >> "$OUT/e2e_cuda_fc.txt"
+    fi
+    [ "${TEST_LIMIT:-200}" = 0 ] || bash "$0" vtests
+    cat "$OUT"/e2e_cuda*.txt ;;
+  vtests)
+    OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
     timeout "${TEST_LIMIT:-200}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
       tests/test_kinematics.py tests/test_validation.py -k cuda --durations=15 \
       > "$OUT/cuda_validation_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_validation_tests.txt"
-    cat "$OUT"/e2e_cuda.txt "$OUT"/cuda_validation_tests.txt ;;
-  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run|mini|e2e" >&2; exit 2 ;;
+    cat "$OUT"/cuda_validation_tests.txt ;;
+  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run|mini|fc|e2e|vtests" >&2; exit 2 ;;
 esac

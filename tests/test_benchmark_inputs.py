@@ -27,6 +27,7 @@ CASES = [
     ("hands.py", ["--closure-friction", "-1"], "--closure-friction"),
     ("end_to_end.py", ["--device", "tpu"], "--device"),
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),
+    ("end_to_end.py", ["--fc-friction", "-1"], "--fc-friction"),
     ("q1_cost.py", ["--num", "0"], "--num"),
     ("q1_cost.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
@@ -99,6 +100,19 @@ def test_end_to_end_without_q1_validates_and_leaves_q1_out():
     # seed 0 keeps 9 of 16 (6 of 16 at the lower bounds of .ci/lower-bounds.txt, whose runs take other paths)
     assert float(row["filter %"]) > 0 and float(row["valid. s"]) > 0
     assert 0.0 <= float(row["strict %"]) <= 100.0
+
+
+def test_end_to_end_takes_the_gravity_form_of_e_fc():
+    """`end_to_end.py --fc-friction 0.5` synthesizes with E_fc's gravity form, and says so in its header."""
+    p = subprocess.run([sys.executable, str(BENCHMARKS / "end_to_end.py"), "--num", "8", "--steps", "20",
+                        "--no-validate", "--fc-friction", "0.5"], capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ))
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "E_fc: gravity form, friction 0.5" in p.stdout.splitlines()[0]
+    lines = p.stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.split()[:1] == ["object"])
+    row = lines[head + 1].split()
+    assert row[:2] == ["mug", "8"] and float(row[2]) > 0  # grasp-steps/s
 
 
 def test_step_profile_times_every_kernel_of_a_cpu_step():
