@@ -2,7 +2,7 @@
 
     python benchmarks/end_to_end.py --device cuda --num 16384 --steps 6000 --no-q1
     python benchmarks/end_to_end.py --device cpu --num 64 --steps 3000 --objects mug,bottle
-    python benchmarks/end_to_end.py --device cuda --num 4096 --steps 6000 --no-q1 --fc-friction 0.5
+    python benchmarks/end_to_end.py --device cuda --num 4096 --steps 6000 --no-q1 --fc-friction off
 
 The pipeline as the CLI runs it (``dgn_warp.pipeline``: Synthesizer, then Validator with Q1). Prints one table,
 one row per object: batch size; grasp-steps/s; synthesis s; filter %; validation s; Q1 s; world-steps/s
@@ -12,8 +12,8 @@ grasps; mean Q1 of the strict successes; peak GPU memory; device bytes per grasp
 separately (first, before any row), so the rows measure warm runs. Validation runs on the filter-passing grasps
 only, as the pipeline does. ``--no-q1`` leaves Q1 out (0 s, and nan for its mean): Q1 runs on the host per
 validated grasp (``benchmarks/q1_cost.py``), so on a GPU it would otherwise take most of a large row.
-``--fc-friction MU`` synthesizes with E_fc's gravity form (``dgn-warp synth --fc-friction``), built by the same
-``SynthesisConfig.from_settings`` as the CLI's.
+``--fc-friction MU|off`` sets E_fc's gravity form as ``dgn-warp synth --fc-friction`` does, through the same
+``SynthesisConfig.from_settings``; ``--fc-push-force N`` and the other ``--fc-*`` flags set its other fields.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from __future__ import annotations
 import os
 import time
 
-from dgn_warp.cli.common import Parser, device_arg, positive_float, positive_int, run_script, seed_arg
+from dgn_warp.cli.common import (Parser, add_force_closure_options, device_arg, force_closure_fields, positive_int,
+                                 run_script, seed_arg)
 
 
 def main() -> None:
@@ -38,8 +39,7 @@ def main() -> None:
     ap.add_argument("--max-validate", type=positive_int, default=None, help="validate at most this many passing grasps")
     ap.add_argument("--worlds-per-batch", type=positive_int, default=None,
                     help="validation worlds per Newton model (default: ValidationConfig's)")
-    ap.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
-                    help="E_fc's gravity form at friction MU, as synth's --fc-friction (default: the reference's E_fc)")
+    add_force_closure_options(ap)
     a = ap.parse_args()
 
     import numpy as np
@@ -64,6 +64,8 @@ def main() -> None:
     vcfg = ValidationConfig(worlds_per_batch=a.worlds_per_batch)
     name = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
     e_fc = "reference" if a.fc_friction is None else f"gravity form, friction {a.fc_friction}"
+    if a.fc_push_force is not None:
+        e_fc += f", push force {a.fc_push_force} N"
     print(f"device: {name}   kernel load/compile: {compile_s:.1f} s   grasps: {a.num}   steps: {a.steps}   "
           f"E_fc: {e_fc}")
     # warm-up: a tiny run per code path, so compilation and graph capture are not timed below
@@ -83,7 +85,7 @@ def main() -> None:
         if device.is_cuda:
             wp.synchronize_device(device)
         cfg = SynthesisConfig.from_settings(num_grasps=a.num, steps=a.steps, seed=a.seed, batch_size=a.batch_size,
-                                            fc_friction=a.fc_friction)
+                                            fc_friction=a.fc_friction).with_term("E_fc", **force_closure_fields(a))
         t0 = time.perf_counter()
         res = Synthesizer(hand, obj, cfg, device=device).run(progress=False)
         synth_s = time.perf_counter() - t0

@@ -8,8 +8,9 @@
 #   call 3 (carry [".gpu/p2"]):  bash benchmarks/gpu_quick.sh e2e         (end to end with validation, no Q1)
 #   or, on a budget of under 4 minutes, call 2 as:  bash benchmarks/gpu_quick.sh mini
 #   or, for E_fc's gravity form only, call 2 as:  bash benchmarks/gpu_quick.sh fc   (its step cost, its CUDA tests)
-#   call 3 with E2E_FC=0.5 also runs end to end with the gravity form (E2E_FC_LIMIT s); TEST_LIMIT=0 leaves the
-#   validation tests out, and a later call (no carry) runs them:  bash benchmarks/gpu_quick.sh vtests
+#   call 3 with E2E_FC=off (or a friction) also runs end to end with that --fc-friction (E2E_FC_LIMIT s);
+#   TEST_LIMIT=0 leaves the validation tests out, and a later call (no carry) runs them:
+#   bash benchmarks/gpu_quick.sh vtests
 # Calls follow each other within the machine's 30 s idle release: /tmp/site lasts only while it stays warm.
 set -uo pipefail
 unpack() {  # the two synthesis parts into /tmp/site, and the checkout mirrored as an installed dgn_warp
@@ -63,7 +64,7 @@ case ${1:-} in
   fc)
     unpack
     timeout "${FC_LIMIT:-120}" python3 -P benchmarks/synthesis_throughput.py --device cuda --batches 16384,65536 \
-      --steps 30 --warmup 30 --no-cold --fc-friction 0.5 > "$OUT/cuda_tp_fc.txt" 2>&1
+      --steps 30 --warmup 30 --no-cold --compare-reference > "$OUT/cuda_tp_fc.txt" 2>&1
     echo "fc rc=$?" >> "$OUT/cuda_tp_fc.txt"
     timeout "${TEST_LIMIT:-120}" python3 -P -m pytest -q -p no:cacheprovider tests/test_gravity_force_closure.py \
       tests/test_synthesis.py tests/test_energy_terms.py -k cuda --durations=5 > "$OUT/cuda_tests.txt" 2>&1
@@ -84,9 +85,9 @@ case ${1:-} in
     timeout "${CUDA_LIMIT:-200}" python3 -P benchmarks/synthesis_throughput.py --device cuda \
       --batches 1024,4096,16384,65536 --steps 50 --warmup 100 --no-cold > "$OUT/cuda_tp.txt" 2>&1
     echo "cuda rc=$?" >> "$OUT/cuda_tp.txt"
-    # what E_fc's gravity form (synth --fc-friction) costs on CUDA, against the default in the same run
+    # what E_fc's gravity form (the default; synth --fc-friction) costs on CUDA, against the reference's, same run
     timeout "${FC_LIMIT:-90}" python3 -P benchmarks/synthesis_throughput.py --device cuda --batches 16384 --steps 30 \
-      --warmup 30 --no-cold --fc-friction 0.5 > "$OUT/cuda_tp_fc.txt" 2>&1
+      --warmup 30 --no-cold --compare-reference > "$OUT/cuda_tp_fc.txt" 2>&1
     echo "fc rc=$?" >> "$OUT/cuda_tp_fc.txt"
     # each kernel's share of a step (Warp's CUDA activity timing), and whether Nsight is on the machine
     { command -v nsys ncu; nvcc --version | tail -1; } > "$OUT/tools.txt" 2>&1
@@ -111,7 +112,7 @@ case ${1:-} in
     timeout "${E2E_LIMIT:-330}" python3 -P benchmarks/end_to_end.py --device cuda --no-q1 --worlds-per-batch 6144 \
       ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} > "$OUT/e2e_cuda.txt" 2>&1
     echo "e2e rc=$?" >> "$OUT/e2e_cuda.txt"
-    if [ -n "${E2E_FC:-}" ]; then  # the same rows with E_fc's gravity form, in the same run
+    if [ -n "${E2E_FC:-}" ]; then  # the same rows with another --fc-friction (off: the reference E_fc), same run
       timeout "${E2E_FC_LIMIT:-240}" python3 -P benchmarks/end_to_end.py --device cuda --no-q1 --worlds-per-batch 6144 \
         ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} --fc-friction "$E2E_FC" > "$OUT/e2e_cuda_fc.txt" 2>&1
       echo "e2e fc rc=$?" >> "$OUT/e2e_cuda_fc.txt"

@@ -1,11 +1,11 @@
 """Synthesis throughput: grasp-steps per second over a sweep of batch sizes, on the device given.
 
     python benchmarks/synthesis_throughput.py --device cpu --batches 8,16,32,64 --steps 60
-    python benchmarks/synthesis_throughput.py --device cpu --batches 64 --fc-friction 0.5   # what the option costs
+    python benchmarks/synthesis_throughput.py --device cpu --batches 64 --compare-reference   # the gravity form's cost
 
-Prints one table. With ``--fc-friction MU`` every batch is also timed with E_fc's gravity form
-(``ForceClosure(friction=MU)``, ``dgn-warp synth --fc-friction``) from the same initial state, and its step time
-is given against the default energy's, measured just before it in the same run. The cold kernel compile time is
+Prints one table. With ``--compare-reference`` every batch is also timed with the reference's E_fc (the gravity
+form off: ``dgn-warp synth --fc-friction off``) from the same initial state, and the default energy's step time
+is given against it, measured just before it in the same run. The cold kernel compile time is
 measured separately, in a subprocess with an empty Warp kernel cache; the timed steps run after warm-up, so they
 exclude compilation (and, on CUDA, graph capture). Speed-ups are reported against the smallest batch measured in
 the same run.
@@ -19,7 +19,7 @@ import sys
 import tempfile
 import time
 
-from dgn_warp.cli.common import (Parser, device_arg, non_negative_int, positive_float, positive_int, positive_int_list,
+from dgn_warp.cli.common import (Parser, device_arg, non_negative_int, positive_int, positive_int_list,
                                  run_script)
 
 
@@ -42,8 +42,8 @@ def main() -> None:
     ap.add_argument("--warmup", type=non_negative_int, default=300,
                     help="untimed steps first, so the hands reach the object")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile measurement")
-    ap.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
-                    help="also time each batch with E_fc's gravity form at this friction (ForceClosure.friction)")
+    ap.add_argument("--compare-reference", action="store_true",
+                    help="also time each batch with the reference's E_fc (ForceClosure.friction off)")
     a = ap.parse_args()
 
     import numpy as np
@@ -76,7 +76,7 @@ def main() -> None:
     if cold is not None:
         print(f"cold kernel compile: {cold:.1f} s (empty cache, measured in a subprocess)")
     default_terms = SynthesisConfig().terms
-    gravity_terms = None if a.fc_friction is None else SynthesisConfig().with_term("E_fc", friction=a.fc_friction).terms
+    reference_terms = SynthesisConfig().with_term("E_fc", friction=None).terms if a.compare_reference else None
 
     def time_batch(n, terms):
         """(first step [s], seconds per step) of n grasps with these energy terms, after the warm-up."""
@@ -102,13 +102,13 @@ def main() -> None:
         first, dt = time_batch(n, default_terms)
         if base is None:
             base = (n, dt / n)  # seconds per grasp-step at the first batch
-            extra = "" if gravity_terms is None else f" {'gravity ms/step':>16} {'gravity x default':>18}"
+            extra = "" if reference_terms is None else f" {'reference ms/step':>18} {'default x reference':>20}"
             print(f"{'batch':>6} {'first step s':>13} {'ms/step':>9} {'grasp-steps/s':>14} "
                   f"{'vs batch ' + str(n):>12}{extra}")
         line = f"{n:>6} {first:>13.2f} {dt * 1000:>9.2f} {n / dt:>14.0f} {base[1] / (dt / n):>11.2f}x"
-        if gravity_terms is not None:
-            dt_gravity = time_batch(n, gravity_terms)[1]
-            line += f" {dt_gravity * 1000:>16.2f} {dt_gravity / dt:>17.2f}x"
+        if reference_terms is not None:
+            dt_reference = time_batch(n, reference_terms)[1]
+            line += f" {dt_reference * 1000:>18.2f} {dt / dt_reference:>19.2f}x"
         print(line, flush=True)
 
 

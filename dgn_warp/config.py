@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from dgn_warp.annealing import AnnealingConfig
-from dgn_warp.energy_terms import DEFAULT_TERMS, EnergyTerm, check_terms
+from dgn_warp.energy_terms import DEFAULT_FC_FRICTION, DEFAULT_TERMS, EnergyTerm, check_terms
 from dgn_warp.filter import FilterConfig
 from dgn_warp.initialization import InitConfig
 
@@ -31,13 +31,15 @@ class SynthesisConfig:
 
     @classmethod
     def from_settings(cls, *, num_grasps: int, steps: int, seed: int, batch_size: int | None = None,
-                      closure_friction: float | None = None, fc_friction: float | None = None) -> "SynthesisConfig":
+                      closure_friction: float | None = None,
+                      fc_friction: float | None = DEFAULT_FC_FRICTION) -> "SynthesisConfig":
         """The config of ``dgn-warp synth``'s settings, built here for synth and for every ``dgn-warp dataset``
         job alike, so that a job's grasps are exactly synth's: ``closure_friction`` is
-        FilterConfig.closure_friction, ``fc_friction`` (None: off) E_fc's ForceClosure.friction."""
+        FilterConfig.closure_friction, ``fc_friction`` E_fc's ForceClosure.friction (None: the gravity form off,
+        the reference's E_fc)."""
         config = cls(num_grasps=num_grasps, batch_size=batch_size, seed=seed, annealing=AnnealingConfig(steps=steps),
                      filter=FilterConfig(closure_friction=closure_friction))
-        return config if fc_friction is None else config.with_term("E_fc", friction=fc_friction)
+        return config.with_term("E_fc", friction=fc_friction)
 
     def replace(self, **changes) -> "SynthesisConfig":
         return dataclasses.replace(self, **changes)

@@ -26,6 +26,9 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
+STANDARD_GRAVITY = 9.8  # [m/s^2] the validator's (ValidationConfig.gravity), for ForceClosure.push_force's weight
+DEFAULT_FC_FRICTION = 0.5  # [1] ForceClosure.friction's default, and dgn-warp synth / dataset's --fc-friction's
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class EnergyTerm:
@@ -76,10 +79,20 @@ class ForceClosure(EnergyTerm):
     bottle grasps of which 8 % held, against 61 %: benchmarks/RESULTS.md). The gradient holds each contact's push
     and friction force fixed, its direction turning with the normal. Here s is always 1 / the object's radius
     (``torque_radius`` is for the cancelling part): a load's torque about c matters as much as its force on
-    every object size. At friction 0.5 on every built-in hand (benchmarks/RESULTS.md, "The bar at `7e27d74`") more
-    of the kept grasps hold (74 % against 65 %), fewer are kept, and thin objects lose most of theirs; the step takes
-    1.4-1.6x as long on the CPU. ``dgn-warp synth --fc-friction MU`` and ``dgn-warp dataset --fc-friction MU``
-    set it."""
+    every object size.
+
+    On by default at friction 0.5 (``DEFAULT_FC_FRICTION``; None, ``--fc-friction off``, is the reference's E_fc).
+    At the bar's setting on every built-in hand (benchmarks/RESULTS.md, "The bar at `7e27d74`") more of the kept
+    grasps hold (74 % against 65 %) and fewer are kept; on CUDA, at 4096 ShadowHand grasps, 82 % of the mug's kept
+    grasps hold against 70 % and 61 % of the bottle's against 47 %, for as many strictly validated grasps per second
+    end to end ("GPU session, 2026-12-22 (twentieth session)"). The step takes 1.4-1.6x as long on the CPU and
+    1.3x on CUDA. ``min_thickness``: an object thinner than this (``ObjectArrays.thickness``, its smallest extent
+    along its principal axes) gets no gravity part: there it costs more strictly validated grasps than its
+    higher hold rate wins back (of 1024 CUDA grasps the 3 mm plate's fall from 82 to 36, the 2.5 cm bowl's from
+    64 to 22, the 1.5 cm flat box's from 249 to 185); 3 cm lies between the thickest shape that loses (the bowl)
+    and the thinnest measured that does not (the 6.9 cm box, 16 of 64 either way). ``push_force`` [N] (None: off) makes the load the object's weight (``density`` x its volume x 9.8 m/s^2)
+    against a contact's largest push of that many newtons, instead of ``load`` pushes whatever it weighs
+    (``push_cap``)."""
 
     name: ClassVar[str] = "E_fc"
     unit: ClassVar[str] = "1"
@@ -88,9 +101,12 @@ class ForceClosure(EnergyTerm):
     torque_radius: bool = False
     force_ratio: float | None = None
     force_iterations: int = 32  # projected-gradient steps of the force magnitudes (with force_ratio)
-    friction: float | None = None  # [1] Coulomb coefficient of the added gravity-load part (None: not added)
+    friction: float | None = DEFAULT_FC_FRICTION  # [1] Coulomb coefficient of the added gravity-load part (None: off)
     load: float = 0.5  # [1] the gravity load of the friction form, in units of one contact's largest push
     load_iterations: int = 64  # accelerated projected-gradient steps of the friction form's forces
+    min_thickness: float = 0.03  # [m] objects thinner than this (ObjectArrays.thickness) get no gravity-load part
+    push_force: float | None = None  # [N] the friction form's largest push of one contact, against the weight
+    density: float = 500.0  # [kg/m^3] the object's, for its weight under push_force (ValidationConfig.density's)
 
     def __post_init__(self):
         if self.force_ratio is not None and not (self.force_ratio >= 1.0):
@@ -103,13 +119,34 @@ class ForceClosure(EnergyTerm):
             raise ValueError(f"ForceClosure.load_iterations must be >= 1, got {self.load_iterations}")
         if not (self.load > 0.0):
             raise ValueError(f"ForceClosure.load must be > 0, got {self.load}")
+        if self.push_force is not None and not (0.0 < self.push_force < float("inf")):
+            raise ValueError(f"ForceClosure.push_force must be a positive number of newtons or None, "
+                             f"got {self.push_force}")
+        if not (0.0 < self.density < float("inf")):
+            raise ValueError(f"ForceClosure.density must be > 0, got {self.density}")
+        if not (0.0 <= self.min_thickness < float("inf")):
+            raise ValueError(f"ForceClosure.min_thickness must be >= 0 m, got {self.min_thickness}")
+
+    def gravity_applies(self, obj) -> bool:
+        """Whether the gravity-load part is added on this object (``ObjectArrays``): the form is on (``friction``)
+        and the object is at least ``min_thickness`` thick."""
+        return self.friction is not None and obj.thickness >= self.min_thickness
+
+    def push_cap(self, obj) -> float:
+        """[1] one contact's largest push in the friction form, in the units in which the load is ``load``: 1
+        without ``push_force``; with it, ``load`` x push_force / (the object's weight, density x volume x
+        9.8 m/s^2), so that the load stands for the weight and the cap for what a finger pushes (1 for a mesh
+        that encloses no volume)."""
+        if self.push_force is None or obj.volume is None:
+            return 1.0
+        return self.load * self.push_force / (self.density * obj.volume * STANDARD_GRAVITY)
 
     def buffers(self, energy) -> dict:
         import warp as wp
 
         n, c, dev = energy.n_grasp, energy.n_contact, energy.device
         gravity = {}
-        if self.friction is not None:
+        if self.gravity_applies(energy.obj):
             gravity = {"push": wp.zeros((n, 6, c), dtype=float, device=dev),  # [1] per load direction
                        "tangent": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1]
                        "lookahead": wp.zeros((n, 6, c), dtype=wp.vec3, device=dev),  # [1] the solve's scratch
@@ -141,7 +178,7 @@ class ForceClosure(EnergyTerm):
                       inputs=[magnitude, e.contact_pos, e.contact_normal], outputs=[force_sum, torque_sum])
         wp.launch(energy_kernels.force_closure, dim=e.n_grasp, device=dev,
                   inputs=[torque_scale, force_sum, torque_sum], outputs=[value])
-        if self.friction is not None:
+        if self.gravity_applies(e.obj):
             self._launch_gravity(e, value, buffers, 1.0 / e.obj.radius)
 
     def _launch_gravity(self, e, value, buffers, torque_scale) -> None:
@@ -152,7 +189,8 @@ class ForceClosure(EnergyTerm):
 
         dev, com = e.device, wp.vec3(*e.obj.center_of_mass.tolist())
         wp.launch(contact_forces.gravity_resisting_forces, dim=(e.n_grasp, 6), device=dev, record_tape=False,
-                  inputs=[torque_scale, float(self.friction), float(self.load), com, int(self.load_iterations),
+                  inputs=[torque_scale, float(self.friction), self.push_cap(e.obj), float(self.load), com,
+                          int(self.load_iterations),
                           e.contact_pos, e.contact_normal],
                   outputs=[buffers["push"], buffers["tangent"], buffers["lookahead"]])
         buffers["load_force"].zero_()

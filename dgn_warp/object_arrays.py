@@ -14,6 +14,18 @@ import warp as wp
 from dgn_warp.kernels.object_sdf import object_sdf_grid
 
 
+def principal_thickness(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """[m] the smallest extent of the mesh (vertices (V, 3) [m], faces (F, 3)) along the principal axes of its
+    surface (the area-weighted covariance of the face centroids)."""
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    centroid = tri.mean(axis=1)
+    d = centroid - (area[:, None] * centroid).sum(axis=0) / max(area.sum(), 1e-30)
+    axes = np.linalg.eigh(np.einsum("f,fi,fj->ij", area, d, d))[1]
+    along = vertices @ axes  # (V, 3) [m] each vertex along each principal axis
+    return float((along.max(axis=0) - along.min(axis=0)).min())
+
+
 class ObjectArrays:
     """The object on a device: a ``wp.Mesh`` (vertices [m], object frame) and its surface samples (P, 3) [m].
 
@@ -64,17 +76,36 @@ class ObjectArrays:
                   outputs=[self.sign_grid])
 
     @functools.cached_property
+    def _signed_tetrahedra(self) -> np.ndarray:
+        """(F,) [m^3] six times the signed volume of each face's tetrahedron from the origin."""
+        tri = self._vertices[self._faces]
+        return np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
+
+    @functools.cached_property
+    def volume(self) -> float | None:
+        """[m^3] the volume the mesh encloses (signed tetrahedra from the origin), or None where it encloses none;
+        computed on first use (``ForceClosure.push_force`` weighs the object with it)."""
+        volume = float(self._signed_tetrahedra.sum() / 6.0)
+        return abs(volume) if abs(volume) > 1e-9 * self.radius ** 3 else None
+
+    @functools.cached_property
     def center_of_mass(self) -> np.ndarray:
         """(3,) [m] object frame: the solid's centroid at uniform density (signed tetrahedra from the origin), or
         the surface's area centroid where the mesh encloses no volume; computed on first use
         (``ForceClosure.friction`` applies its loads here, as the validator applies gravity)."""
         tri = self._vertices[self._faces]
-        det = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
-        volume = det.sum() / 6.0
-        if abs(volume) > 1e-9 * self.radius ** 3:
-            return (det[:, None] * tri.sum(axis=1)).sum(axis=0) / (24.0 * volume)
+        det = self._signed_tetrahedra
+        if self.volume is not None:
+            return (det[:, None] * tri.sum(axis=1)).sum(axis=0) / (4.0 * det.sum())
         area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
         return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / max(area.sum(), 1e-30)
+
+    @functools.cached_property
+    def thickness(self) -> float:
+        """[m] the object's smallest extent along the principal axes of its surface (the area-weighted covariance
+        of the face centroids): a plate's thickness, a bowl's height, a rod's diameter; computed on first use
+        (``ForceClosure.min_thickness`` reads it)."""
+        return principal_thickness(self._vertices, self._faces)
 
     @functools.cached_property
     def area(self) -> float:

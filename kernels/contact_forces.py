@@ -48,10 +48,11 @@ def best_force_magnitudes(
 
 
 @wp.func
-def project_friction_cone(f: wp.vec3, n: wp.vec3, mu: float) -> wp.vec3:
+def project_friction_cone(f: wp.vec3, n: wp.vec3, mu: float, cap: float) -> wp.vec3:
     """The nearest force to ``f`` that a contact with outward object normal ``n`` can exert on the object: a push
-    ``a = -f . n`` in [0, 1] and a tangential part no longer than ``mu * a`` (the Coulomb cone, capped at unit push).
-    Exact Euclidean projection: onto the cone first; where that lands above the cap, the nearest point of the cap."""
+    ``a = -f . n`` in [0, cap] and a tangential part no longer than ``mu * a`` (the Coulomb cone, capped at push
+    ``cap``). Exact Euclidean projection: onto the cone first; where that lands above the cap, the nearest point
+    of the cap."""
     a = -wp.dot(f, n)
     t = f + a * n
     tau = wp.length(t)
@@ -64,11 +65,11 @@ def project_friction_cone(f: wp.vec3, n: wp.vec3, mu: float) -> wp.vec3:
         else:
             pa = (mu * tau + a) / (mu * mu + 1.0)
             pt = t * (mu * pa / tau)
-    if pa > 1.0:  # the cone's projection overshoots the cap: project onto the disc a = 1, |t| <= mu
-        pa = 1.0
+    if pa > cap:  # the cone's projection overshoots the cap: project onto the disc a = cap, |t| <= mu cap
+        pa = cap
         pt = t
-        if tau > mu:
-            pt = t * (mu / tau)
+        if tau > mu * cap:
+            pt = t * (mu * cap / tau)
     return pt - pa * n
 
 
@@ -77,7 +78,8 @@ def gravity_resisting_forces(
     # Model:
     torque_scale: float,  # [1/m] 1 / the torque's reference length
     friction: float,  # [1] Coulomb coefficient of the contacts' cones
-    load: float,  # [1] magnitude of the force to resist, in units of one contact's largest push
+    push_cap: float,  # [1] one contact's largest push
+    load: float,  # [1] magnitude of the force to resist
     center_of_mass: wp.vec3,  # [m] object frame: where the load acts
     iterations: int,
     # Inputs:
@@ -118,7 +120,7 @@ def gravity_resisting_forces(
             r = torque_scale * (contact_pos_in[g, i] - center_of_mass)
             nrm = contact_normal_in[g, i]
             grad = 2.0 * (f + wp.cross(tq, r))
-            fi = project_friction_cone(lookahead_out[g, j, i] - rate * grad, nrm, friction)
+            fi = project_friction_cone(lookahead_out[g, j, i] - rate * grad, nrm, friction, push_cap)
             previous = tangent_out[g, j, i] - push_out[g, j, i] * nrm
             push = -wp.dot(fi, nrm)
             push_out[g, j, i] = push

@@ -28,6 +28,7 @@ CASES = [
     ("end_to_end.py", ["--device", "tpu"], "--device"),
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),
     ("end_to_end.py", ["--fc-friction", "-1"], "--fc-friction"),
+    ("end_to_end.py", ["--fc-push-force", "0"], "--fc-push-force"),
     ("q1_cost.py", ["--num", "0"], "--num"),
     ("q1_cost.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
@@ -35,7 +36,6 @@ CASES = [
     ("step_profile.py", ["--batch", "0"], "--batch"),
     ("synthesis_throughput.py", ["--batches", "8,0"], "--batches"),
     ("synthesis_throughput.py", ["--object", "no_such_object"], "no_such_object"),
-    ("synthesis_throughput.py", ["--fc-friction", "0"], "--fc-friction"),
     ("validation_throughput.py", ["--worlds", "x"], "--worlds"),
     ("validation_throughput.py", ["--stage", "/no/such/stage.usda"], "stage.usda"),
     ("dataset_throughput.py", ["--seed", "x"], "--seed"),
@@ -102,13 +102,17 @@ def test_end_to_end_without_q1_validates_and_leaves_q1_out():
     assert 0.0 <= float(row["strict %"]) <= 100.0
 
 
-def test_end_to_end_takes_the_gravity_form_of_e_fc():
-    """`end_to_end.py --fc-friction 0.5` synthesizes with E_fc's gravity form, and says so in its header."""
+@pytest.mark.parametrize("flags, says", [([], "E_fc: gravity form, friction 0.5"),
+                                          (["--fc-friction", "off"], "E_fc: reference"),
+                                          (["--fc-push-force", "10"],
+                                           "E_fc: gravity form, friction 0.5, push force 10.0 N")])
+def test_end_to_end_takes_e_fc_as_synth_does(flags, says):
+    """`end_to_end.py` synthesizes with synth's E_fc (the gravity form at 0.5 by default, off with --fc-friction
+    off, and the other --fc-* fields), and says which in its header."""
     p = subprocess.run([sys.executable, str(BENCHMARKS / "end_to_end.py"), "--num", "8", "--steps", "20",
-                        "--no-validate", "--fc-friction", "0.5"], capture_output=True, text=True, timeout=600,
-                       env=dict(os.environ))
+                        "--no-validate", *flags], capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
-    assert "E_fc: gravity form, friction 0.5" in p.stdout.splitlines()[0]
+    assert p.stdout.splitlines()[0].endswith(says), p.stdout.splitlines()[0]
     lines = p.stdout.splitlines()
     head = next(i for i, line in enumerate(lines) if line.split()[:1] == ["object"])
     row = lines[head + 1].split()
@@ -131,16 +135,16 @@ def test_step_profile_times_every_kernel_of_a_cpu_step():
     assert sum(float(r[2].rstrip("%")) for r in rows.values()) == pytest.approx(100, abs=0.5)
 
 
-def test_synthesis_throughput_times_the_gravity_form_beside_the_default():
-    """`synthesis_throughput.py --fc-friction 0.5`: each batch's row carries the gravity form's step time and its
-    ratio to the default energy's, both positive."""
+def test_synthesis_throughput_times_the_reference_beside_the_default():
+    """`synthesis_throughput.py --compare-reference`: each batch's row carries the reference E_fc's step time and
+    the default energy's ratio to it, both positive."""
     p = subprocess.run([sys.executable, str(BENCHMARKS / "synthesis_throughput.py"), "--batches", "2,4", "--steps",
-                        "3", "--warmup", "2", "--no-cold", "--fc-friction", "0.5"], capture_output=True, text=True,
+                        "3", "--warmup", "2", "--no-cold", "--compare-reference"], capture_output=True, text=True,
                        timeout=600, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
     lines = p.stdout.splitlines()
     header = next(i for i, line in enumerate(lines) if line.split()[:1] == ["batch"])
-    assert "gravity ms/step" in lines[header] and "gravity x default" in lines[header]
+    assert "reference ms/step" in lines[header] and "default x reference" in lines[header]
     rows = [line.split() for line in lines[header + 1:]]
     assert [r[0] for r in rows] == ["2", "4"]
     for r in rows:

@@ -108,24 +108,44 @@ def test_tiny_synth_run_writes_a_valid_stage(tmp_path):
 
 
 def test_synth_fc_friction_is_the_gravity_form_of_e_fc(tmp_path):
-    """--fc-friction MU runs SynthesisConfig.with_term("E_fc", friction=MU): the stage's poses and E_fc equal the
-    library's run with that config (a deterministic CPU run), and differ from the default energy's."""
+    """--fc-friction MU runs SynthesisConfig.with_term("E_fc", friction=MU), the default's MU being 0.5 (the
+    library's default): the stage's poses and E_fc equal the library's run with that config (a deterministic CPU
+    run); --fc-friction off is the reference's E_fc (friction None), whose poses differ."""
     import dgn_warp as dgn
     from dgn_warp.stages import read_grasp_stage
 
-    out = tmp_path / "fc.usda"
-    rc, so, se = run_cli("synth", "--object", "box", "--num", "4", "--seed", "2", "--steps", "60",
-                         "--fc-friction", "0.5", "--out", str(out), "--quiet")
-    assert rc == 0, se
-    assert "E_fc with gravity loads, friction 0.5" in so
-    stored = read_grasp_stage(str(out)).grasps
     hand, obj = dgn.load_hand("shadow", visuals=False), dgn.load_object("box", scale=0.1)
     base = dgn.SynthesisConfig(num_grasps=4, seed=2, annealing=dgn.AnnealingConfig(steps=60))
-    gravity = dgn.synthesize(hand, obj, base.with_term("E_fc", friction=0.5), device="cpu", progress=False).grasps
-    plain = dgn.synthesize(hand, obj, base, device="cpu", progress=False).grasps
-    np.testing.assert_allclose(stored.joint_positions, gravity.joint_positions, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(stored.terms["E_fc"], gravity.terms["E_fc"], rtol=1e-5, atol=1e-7)
-    assert not np.allclose(gravity.joint_positions, plain.joint_positions, atol=1e-4)
+    assert base.terms[0].friction == 0.5
+    runs = {}
+    for flag, mu in ((None, 0.5), ("0.7", 0.7), ("off", None)):
+        out = tmp_path / f"fc_{flag}.usda"
+        rc, so, se = run_cli("synth", "--object", "box", "--num", "4", "--seed", "2", "--steps", "60",
+                             *(["--fc-friction", flag] if flag else []), "--out", str(out), "--quiet")
+        assert rc == 0, se
+        assert ("E_fc: the reference's" if mu is None else f"E_fc with gravity loads, friction {mu:g}") in so
+        stored = read_grasp_stage(str(out)).grasps
+        runs[mu] = dgn.synthesize(hand, obj, base.with_term("E_fc", friction=mu), device="cpu", progress=False).grasps
+        np.testing.assert_allclose(stored.joint_positions, runs[mu].joint_positions, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(stored.terms["E_fc"], runs[mu].terms["E_fc"], rtol=1e-5, atol=1e-7)
+    assert not np.allclose(runs[0.5].joint_positions, runs[None].joint_positions, atol=1e-4)
+
+
+def test_synth_skips_the_gravity_loads_on_a_thin_object_and_says_so(tmp_path):
+    """The built-in plate is 8 mm thick, under ForceClosure.min_thickness (3 cm): the default run's E_fc has no
+    gravity part (its poses equal those of --fc-friction off), and the summary says why."""
+    from dgn_warp.stages import read_grasp_stage
+
+    poses, says = {}, {}
+    for flag in ("default", "off"):
+        out = tmp_path / f"plate_{flag}.usda"
+        rc, so, se = run_cli("synth", "--object", "plate", "--num", "2", "--seed", "1", "--steps", "40",
+                             *(["--fc-friction", flag] if flag == "off" else []), "--out", str(out), "--quiet")
+        assert rc == 0, se
+        poses[flag], says[flag] = read_grasp_stage(str(out)).grasps.joint_positions, so
+    assert "E_fc without gravity loads: the object is 0.8 cm thick, under 3 cm" in says["default"]
+    assert "E_fc: the reference's" in says["off"]
+    np.testing.assert_array_equal(poses["default"], poses["off"])
 
 
 def test_synth_closure_friction_reaches_the_filter(tmp_path):

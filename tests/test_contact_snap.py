@@ -86,7 +86,7 @@ def test_synthesis_with_snapping_brings_contacts_closer(shadow, device):
     obj = load_object("box", scale=0.1)
     runs = {}
     for p in (0.0, 1.0):
-        cfg = SynthesisConfig(num_grasps=16, seed=4, annealing=AnnealingConfig(steps=150, snap_probability=p))
+        cfg = SynthesisConfig(num_grasps=32, seed=4, annealing=AnnealingConfig(steps=150, snap_probability=p))
         runs[p] = synthesize(shadow, obj, cfg, device=device, progress=False)
     idx = runs[1.0].contact_indices
     assert idx.min() >= 0 and idx.max() < len(shadow.contact_link)

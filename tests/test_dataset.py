@@ -351,8 +351,8 @@ def test_the_closure_test_runs_in_every_job_is_recorded_and_must_match_on_resume
     passing the other tests with Q1 > 0), the records carry the friction, and resuming the folder with another
     friction, or with the test off, is refused in one line naming closure_friction."""
     out = str(tmp_path / "closure")
-    # the built-in box: at 16 x 1500 steps a few grasps pass the other tests (tests/test_synthesis.py)
-    settings = ["--scales", "0.1", "--grasps", "16", "--steps", "1500", "--seed", "5", "--quiet"]
+    # the built-in box with the reference's E_fc: at 16 x 1500 steps a few grasps pass the other tests
+    settings = ["--scales", "0.1", "--grasps", "16", "--steps", "1500", "--seed", "5", "--fc-friction", "off", "--quiet"]
     g = _dataset_on_the_box(out, settings, "--closure-friction", 0.5, "closure_friction", capsys)
     tested = np.isfinite(g.closure_q1)
     assert tested.any(), "no grasp passed the other tests: the closure test did not run"
@@ -364,24 +364,26 @@ def test_the_closure_test_runs_in_every_job_is_recorded_and_must_match_on_resume
 
 
 def test_the_gravity_form_of_e_fc_runs_in_every_job_and_must_match_on_resume(tmp_path, capsys):
-    """`dataset --fc-friction 0.5`: each job synthesizes with ForceClosure(friction=0.5) (its stage's poses equal
-    the library's run with that config and the job's object code, and not the default energy's), the records carry
-    the friction, and resuming without it is refused in one line naming fc_friction."""
+    """`dataset --fc-friction 0.7`: each job synthesizes with ForceClosure(friction=0.7) (its stage's poses equal
+    the library's run with that config and the job's object code, and not the reference E_fc's), the records carry
+    the friction, and resuming with the default's (0.5) or with it off is refused in one line naming
+    fc_friction."""
     import dgn_warp as dgn
     from dgn_warp.pipeline.synthesizer import Synthesizer
 
     out = str(tmp_path / "gravity")
     settings = ["--scales", "0.1", "--grasps", "4", "--steps", "60", "--seed", "2", "--quiet"]
-    stored = _dataset_on_the_box(out, settings, "--fc-friction", 0.5, "fc_friction", capsys)
+    stored = _dataset_on_the_box(out, settings, "--fc-friction", 0.7, "fc_friction", capsys)
     hand, obj = dgn.load_hand("shadow", visuals=False), dgn.load_object("box", scale=0.1)
     base = dgn.SynthesisConfig(num_grasps=4, seed=2, annealing=dgn.AnnealingConfig(steps=60))
     runs = {mu: Synthesizer(hand, obj, base if mu is None else base.with_term("E_fc", friction=mu), device="cpu",
-                            code="box").run(progress=False).grasps for mu in (None, 0.5)}
-    np.testing.assert_allclose(stored.joint_positions, runs[0.5].joint_positions, rtol=0, atol=1e-6)
+                            code="box").run(progress=False).grasps for mu in (None, 0.7)}
+    np.testing.assert_allclose(stored.joint_positions, runs[0.7].joint_positions, rtol=0, atol=1e-6)
     assert not np.allclose(stored.joint_positions, runs[None].joint_positions, atol=1e-4)
-    rc = cli_main(["dataset", "box", "--out", out, *settings])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "fc_friction" in err[0], err
+    for extra in ([], ["--fc-friction", "off"]):
+        rc = cli_main(["dataset", "box", "--out", out, *settings, *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "fc_friction" in err[0], err
 
 
 @pytest.mark.parametrize("field,bad", [("closure_friction", 0.0), ("fc_friction", -0.5)])

@@ -6,7 +6,7 @@ import trimesh
 import warp as wp
 from warp.autograd import gradcheck
 
-from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, Penetration, SelfPenetration
+from dgn_warp.energy_terms import DEFAULT_TERMS, ENERGY_TERMS, ForceClosure, Penetration, SelfPenetration
 from dgn_warp.hand_arrays import sphere_partner_groups, sphere_partners
 from dgn_warp.grasp_energy import GraspEnergy
 from dgn_warp.object_arrays import ObjectArrays
@@ -24,7 +24,10 @@ def box_mesh():
     return trimesh.creation.box((0.08, 0.06, 0.1))
 
 
-def _energy(shadow, mesh, device, n=2, terms=DEFAULT_TERMS):
+def _energy(shadow, mesh, device, n=2, terms=None):
+    """The default energy, its E_fc's gravity solve run to convergence (``load_iterations``): the tape holds the
+    solved forces fixed, which is the exact gradient only at the minimum (tests/test_gravity_force_closure.py)."""
+    terms = _terms_with(ForceClosure(load_iterations=4000)) if terms is None else terms
     pts = trimesh.sample.sample_surface(mesh, 400, seed=0)[0]
     obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
     return GraspEnergy(HandArrays.upload(shadow, device), obj, n, 4, terms)
@@ -429,15 +432,15 @@ def test_sphere_penetration_is_unchanged_by_the_sign_grid(device):
 
 def test_force_closure_torque_radius_divides_the_torque_by_the_object_radius(shadow, box_mesh, device):
     """ForceClosure(torque_radius=True): E_fc = |sum n|^2 + |sum x x n|^2 / r^2 with r the object's radius, checked
-    against the contacts' own normals and positions (numpy), and its tape gradient against central differences."""
-    from dgn_warp.energy_terms import ForceClosure
+    against the contacts' own normals and positions (numpy), and its tape gradient against central differences
+    (the cancelling part alone: the gravity loads off)."""
 
     n = 2
     p0 = _poses(shadow, box_mesh, n, 0.45)
     contacts = _two_grasps_contacts(device)
     values = {}
     for scaled in (False, True):
-        terms = _terms_with(ForceClosure(torque_radius=scaled))
+        terms = _terms_with(ForceClosure(torque_radius=scaled, friction=None))
         E = _energy(shadow, box_mesh, device, n, terms)
         E.forward(wp.array(p0, dtype=float, device=device), contacts)
         values[scaled] = E.values["E_fc"].numpy().copy()

@@ -102,7 +102,8 @@ def test_a_synthesis_config_needs_every_stored_term_once():
 
 def test_with_term_replaces_one_terms_fields_and_checks_them():
     """SynthesisConfig.with_term changes the named term only, in place in the order; an unknown name, or a value the
-    term refuses, is a ValueError. from_settings is synth's config: its fc_friction is that term's friction."""
+    term refuses, is a ValueError. from_settings is synth's config: its fc_friction is that term's friction, 0.5 by
+    default (the default terms), None for the reference's E_fc."""
     config = SynthesisConfig().with_term("E_fc", friction=0.5, load=0.25)
     assert [t.name for t in config.terms] == list(ENERGY_TERMS)
     assert (config.terms[0].friction, config.terms[0].load) == (0.5, 0.25)
@@ -114,7 +115,9 @@ def test_with_term_replaces_one_terms_fields_and_checks_them():
     settings = dict(num_grasps=8, steps=100, seed=3, batch_size=4, closure_friction=0.5)
     plain = SynthesisConfig.from_settings(**settings)
     gravity = SynthesisConfig.from_settings(**settings, fc_friction=0.6)
-    assert plain.terms == DEFAULT_TERMS and gravity == plain.with_term("E_fc", friction=0.6)
+    reference = SynthesisConfig.from_settings(**settings, fc_friction=None)
+    assert plain.terms == DEFAULT_TERMS and DEFAULT_TERMS[0].friction == 0.5
+    assert gravity == plain.with_term("E_fc", friction=0.6) and reference.terms[0].friction is None
     assert (plain.num_grasps, plain.annealing.steps, plain.seed, plain.batch_size, plain.filter.closure_friction) == (
         8, 100, 3, 4, 0.5)
 

@@ -17,13 +17,13 @@ from dgn_warp.object_arrays import ObjectArrays
 MU, LOAD = 0.5, 0.5
 
 
-def _solve(device, pos, nrm, com=(0.0, 0.0, 0.0), scale=10.0, iterations=3000, mu=MU, load=LOAD):
+def _solve(device, pos, nrm, com=(0.0, 0.0, 0.0), scale=10.0, iterations=3000, mu=MU, load=LOAD, cap=1.0):
     """(n, 6, c, 3) contact forces of the solve, and the (n, 6) residual of each load direction."""
     n, c = pos.shape[:2]
     push = wp.zeros((n, 6, c), dtype=float, device=device)
     tangent = wp.zeros((n, 6, c), dtype=wp.vec3, device=device)
     wp.launch(gravity_resisting_forces, dim=(n, 6), device=device,
-              inputs=[scale, mu, load, wp.vec3(*com), iterations,
+              inputs=[scale, mu, cap, load, wp.vec3(*com), iterations,
                       wp.array(pos.astype(np.float32), dtype=wp.vec3, device=device),
                       wp.array(nrm.astype(np.float32), dtype=wp.vec3, device=device)],
               outputs=[push, tangent, wp.zeros((n, 6, c), dtype=wp.vec3, device=device)])
@@ -99,7 +99,7 @@ def test_gravity_form_gradient_matches_central_differences(shadow, device):
     obj = ObjectArrays(mesh.vertices, mesh.faces, pts, device)
     hand = HandArrays.upload(shadow, device)
     energies = [GraspEnergy(hand, obj, 2, 4, (term,))
-                for term in (ForceClosure(friction=MU, load=LOAD, load_iterations=4000), ForceClosure())]
+                for term in (ForceClosure(friction=MU, load=LOAD, load_iterations=4000), ForceClosure(friction=None))]
     anchors = PalmAnchors.build(mesh, 2, seed=3, config=InitConfig(hull_inflation=0.0))
     p0 = initial_poses(shadow, anchors, GraspKeys.of(3, np.arange(2))).astype(np.float64)
     p0[:, :3] *= 0.45  # toward the object, as tests/test_energy.py's poses
@@ -134,6 +134,41 @@ def test_gravity_form_gradient_matches_central_differences(shadow, device):
     np.testing.assert_allclose(ad, fd, atol=2e-3 * max(1.0, np.abs(fd).max()), rtol=3e-2)
 
 
+def test_the_push_cap_binds_and_the_solve_scales_with_it(device):
+    """A pinch along x through the centre of mass: an x load of 2 needs a push of 2 from one contact, so with the
+    cap at 1 each x direction is short by exactly 1 (residual 1), and with the cap at 4 every load is held. On
+    random contacts the solve is homogeneous: load L and cap C give (L / L')^2 times the residual of load L' and
+    cap C L' / L."""
+    pos = np.array([[[0.02, 0.0, 0.0], [-0.02, 0.0, 0.0]]])
+    nrm = np.array([[[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]])
+    f, capped = _solve(device, pos, nrm, load=2.0, cap=1.0)
+    np.testing.assert_allclose(capped[0, :2], 1.0, rtol=1e-4)
+    _, free = _solve(device, pos, nrm, load=2.0, cap=4.0)
+    np.testing.assert_allclose(free, 0.0, atol=1e-6)
+    rng = np.random.default_rng(5)
+    pos = rng.normal(size=(6, 4, 3)) * 0.05
+    nrm = pos / np.linalg.norm(pos, axis=2, keepdims=True) + 0.3 * rng.normal(size=(6, 4, 3))
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    f, small = _solve(device, pos, nrm, load=0.5, cap=0.6)
+    f2, large = _solve(device, pos, nrm, load=1.5, cap=1.8)
+    assert small.max() > 0.05 and (-np.einsum("gjcd,gcd->gjc", f2, nrm)).max() > 1.0  # pushes above 1
+    np.testing.assert_allclose(large, 9.0 * small, rtol=1e-3, atol=1e-6)
+
+
+def test_push_force_weighs_the_object_as_its_volume_times_density():
+    """``ForceClosure.push_cap``: load x push_force / (density x volume x 9.8 m/s^2), the volume against
+    trimesh's; 1 without push_force and for a mesh that encloses no volume."""
+    box = trimesh.creation.box((0.08, 0.06, 0.1))
+    obj = ObjectArrays(box.vertices, box.faces, box.vertices[:8], "cpu")
+    np.testing.assert_allclose(obj.volume, box.volume, rtol=1e-9)
+    term = ForceClosure(friction=MU, push_force=10.0, density=500.0, load=0.5)
+    assert term.push_cap(obj) == pytest.approx(0.5 * 10.0 / (500.0 * 0.08 * 0.06 * 0.1 * 9.8), rel=1e-9)
+    assert ForceClosure(friction=MU).push_cap(obj) == 1.0
+    square = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.0]])
+    flat = ObjectArrays(square, np.array([[0, 1, 2], [0, 2, 3]]), square, "cpu")
+    assert flat.volume is None and term.push_cap(flat) == 1.0
+
+
 def test_center_of_mass_matches_trimesh():
     solid = trimesh.boolean.union([trimesh.creation.box((0.1, 0.02, 0.02)),
                                    trimesh.creation.box((0.02, 0.06, 0.02)).apply_translation((0.04, 0.03, 0.0))],
@@ -141,10 +176,35 @@ def test_center_of_mass_matches_trimesh():
     obj = ObjectArrays(solid.vertices, solid.faces, solid.vertices[:10], "cpu")
     np.testing.assert_allclose(obj.center_of_mass, solid.center_mass, atol=1e-9)
     assert np.linalg.norm(solid.center_mass) > 0.005  # off the frame's origin: the check is not trivial
+    np.testing.assert_allclose(obj.volume, solid.volume, rtol=1e-9)
 
 
 @pytest.mark.parametrize("kwargs, message", [({"friction": -0.1}, "friction"), ({"load": 0.0}, "load"),
-                                             ({"load_iterations": 0}, "load_iterations")])
+                                             ({"load_iterations": 0}, "load_iterations"),
+                                             ({"push_force": 0.0}, "push_force"), ({"push_force": float("inf")},
+                                                                                   "push_force"),
+                                             ({"density": -1.0}, "density"),
+                                             ({"min_thickness": -0.01}, "min_thickness")])
 def test_gravity_form_rejects_bad_settings(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ForceClosure(**kwargs)
+
+
+@pytest.mark.parametrize("shape, thickness", [
+    (lambda: trimesh.creation.box((0.12, 0.08, 0.015)), 0.015),
+    (lambda: trimesh.creation.cylinder(radius=0.06, height=0.003, sections=48), 0.003),
+    (lambda: trimesh.creation.cylinder(radius=0.0025, height=0.15, sections=24), 0.005),
+])
+def test_thickness_is_the_smallest_extent_along_the_principal_axes(shape, thickness):
+    """``ObjectArrays.thickness`` of a flat box, a 3 mm disc and a 5 mm rod, turned at random: their thinnest
+    dimension, as trimesh's oriented bounding box measures it (an independent fit); ``gravity_applies`` follows
+    ``min_thickness``."""
+    mesh = shape()
+    rotation = trimesh.transformations.random_rotation_matrix(np.random.default_rng(1).random(3))
+    mesh.apply_transform(rotation)
+    obj = ObjectArrays(mesh.vertices, mesh.faces, mesh.vertices[:8], "cpu")
+    reference = float(np.min(mesh.bounding_box_oriented.primitive.extents))
+    assert reference == pytest.approx(thickness, rel=0.02)
+    assert obj.thickness == pytest.approx(reference, rel=0.02)
+    assert not ForceClosure().gravity_applies(obj) and ForceClosure(min_thickness=0.002).gravity_applies(obj)
+    assert not ForceClosure(friction=None, min_thickness=0.0).gravity_applies(obj)

@@ -120,7 +120,8 @@ def test_gate_finds_a_penetration_between_the_object_points(shadow, device):
 def test_the_filter_and_the_validator_take_the_surface_samples_when_asked(shadow):
     """``FilterConfig.hand_surface_samples`` and ``ValidationConfig.hand_surface_samples`` reach the measure: the
     same poses, a depth at least as large everywhere and larger somewhere, and the filter keeps no grasp it did
-    not keep before. (Short runs on the mug, where the ShadowHand's early poses reach into the rim.)"""
+    not keep before. (Short runs on the mug with the reference's E_fc, whose early ShadowHand poses reach into the
+    rim: the poses are only the measure's input here.)"""
     import dgn_warp as dgn
     from dgn_warp.pipeline.validator import Validator
 
@@ -129,6 +130,7 @@ def test_the_filter_and_the_validator_take_the_surface_samples_when_asked(shadow
     for on in (False, True):
         config = dgn.SynthesisConfig(num_grasps=8, seed=1, annealing=dgn.AnnealingConfig(steps=40),
                                      filter=dgn.FilterConfig(hand_surface_samples=on, max_penetration=0.01))
+        config = config.with_term("E_fc", friction=None)
         runs[on] = dgn.synthesize(shadow, obj, config, device="cpu", progress=False).grasps
     off, on = runs[False], runs[True]
     np.testing.assert_array_equal(off.joint_positions, on.joint_positions)

@@ -7,6 +7,7 @@ import argparse
 import os
 import sys
 
+from dgn_warp.energy_terms import DEFAULT_FC_FRICTION
 from dgn_warp.errors import InputError
 
 DEFAULT_OBJECT = "mug"
@@ -68,6 +69,11 @@ def non_negative_float(text: str) -> float:
     return v
 
 
+def friction_or_off(text: str) -> float | None:
+    """A friction coefficient (a positive number), or ``off`` (None), for ``--fc-friction``."""
+    return None if text.strip().lower() == "off" else positive_float(text)
+
+
 def add_penetration_options(parser: argparse.ArgumentParser) -> None:
     """The benchmark scripts' flags for the hand-surface penetration options, one definition for all of them:
     ``--pen-surface-weight W`` (``Penetration.surface_weight``) and ``--surface-gate``
@@ -82,13 +88,17 @@ def add_penetration_options(parser: argparse.ArgumentParser) -> None:
 
 def add_force_closure_options(parser: argparse.ArgumentParser) -> None:
     """The benchmark scripts' flags for E_fc's gravity-load form (``ForceClosure.friction``), one definition for
-    all of them: ``--fc-friction MU``, ``--fc-load L``, and ``--fc-weight W`` / ``--fc-filter-max X`` for the
-    term's weight and filter threshold; :func:`force_closure_fields` turns them into ForceClosure fields."""
-    parser.add_argument("--fc-friction", type=non_negative_float, default=None, metavar="MU",
-                        help="E_fc as how well friction-cone forces (coefficient MU) hold the six gravity loads "
-                             "(ForceClosure.friction; default: off, the reference's cancelling normals)")
+    all of them: ``--fc-friction MU|off``, ``--fc-load L``, ``--fc-push-force N``, and ``--fc-weight W`` /
+    ``--fc-filter-max X`` for the term's weight and filter threshold; :func:`force_closure_fields` turns them into
+    ForceClosure fields."""
+    parser.add_argument("--fc-friction", type=friction_or_off, default=DEFAULT_FC_FRICTION, metavar="MU|off",
+                        help="E_fc also scores how well friction-cone forces (coefficient MU) hold the six gravity "
+                             "loads (ForceClosure.friction; default: %(default)s; off: the reference's E_fc)")
     parser.add_argument("--fc-load", type=positive_float, default=None, metavar="L",
                         help="the gravity-load form's load per contact's largest push (ForceClosure.load)")
+    parser.add_argument("--fc-push-force", type=positive_float, default=None, metavar="N",
+                        help="the gravity-load form's largest push of one contact [N], against the object's weight "
+                             "(ForceClosure.push_force; default: off, the load fixed at --fc-load pushes)")
     parser.add_argument("--fc-weight", type=non_negative_float, default=None, metavar="W",
                         help="E_fc's weight in the energy (ForceClosure.weight; default 1)")
     parser.add_argument("--fc-filter-max", type=non_negative_float, default=None, metavar="X",
@@ -97,9 +107,9 @@ def add_force_closure_options(parser: argparse.ArgumentParser) -> None:
 
 def force_closure_fields(args: argparse.Namespace) -> dict:
     """The ForceClosure fields set by :func:`add_force_closure_options`' flags (the unset ones left out)."""
-    fields = {"friction": args.fc_friction, "load": args.fc_load, "weight": args.fc_weight,
+    fields = {"load": args.fc_load, "push_force": args.fc_push_force, "weight": args.fc_weight,
               "filter_max": args.fc_filter_max}
-    return {k: v for k, v in fields.items() if v is not None}
+    return {"friction": args.fc_friction, **{k: v for k, v in fields.items() if v is not None}}
 
 
 def positive_int_list(text: str) -> tuple[int, ...]:

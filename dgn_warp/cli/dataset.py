@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dgn_warp.cli.common import DEFAULT_NUM, DEFAULT_STEPS, positive_float, positive_int
+from dgn_warp.cli.common import (DEFAULT_FC_FRICTION, DEFAULT_NUM, DEFAULT_STEPS, friction_or_off, positive_float,
+                                 positive_int)
 
 
 def add_dataset_parser(sub) -> None:
@@ -32,9 +33,9 @@ def add_dataset_parser(sub) -> None:
     d.add_argument("--hand", default="shadow", help="a built-in hand name or a hand spec .json")
     d.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
                    help="filter also on force closure, as dgn-warp synth --closure-friction (default: off)")
-    d.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
+    d.add_argument("--fc-friction", type=friction_or_off, default=DEFAULT_FC_FRICTION, metavar="MU|off",
                    help="E_fc also scores holding against gravity with friction MU, as dgn-warp synth --fc-friction "
-                        "(default: off)")
+                        "(default: %(default)s; off: the reference's E_fc)")
     d.add_argument("--device", default="cpu", help="cpu, cuda (every visible GPU) or cuda:N")
     d.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the jobs as Ray tasks: auto (the running cluster), local (start one here) or an "

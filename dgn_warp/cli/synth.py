@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import time
 
-from dgn_warp.cli.common import (DEFAULT_NUM, DEFAULT_OBJECT, DEFAULT_STEPS, PROTOCOLS, check_out, default_out,
-                                 fmt_table, notice, positive_float, positive_int, protocol_config, seed_arg, warn)
+from dgn_warp.cli.common import (DEFAULT_FC_FRICTION, DEFAULT_NUM, DEFAULT_OBJECT, DEFAULT_STEPS, PROTOCOLS, check_out,
+                                 default_out, fmt_table, friction_or_off, notice, positive_float, positive_int,
+                                 protocol_config, seed_arg, warn)
 from dgn_warp.cli.validate import validate_and_score, validation_rows
 from dgn_warp.errors import InputError
 
@@ -36,16 +37,32 @@ def add_synth_parser(sub) -> None:
                    help="filter also on force closure: the contacts of every link touching the object must have "
                         "Q1 > 0 at friction MU, e.g. 0.5 (fewer grasps kept, more of them hold; 20-50 ms per tested "
                         "grasp on the host; default: off, the reference's filter)")
-    s.add_argument("--fc-friction", type=positive_float, default=None, metavar="MU",
-                   help="E_fc also scores how well forces in friction cones (coefficient MU, e.g. 0.5) hold the "
-                        "object against gravity in 6 directions (ForceClosure.friction): on solid objects more of "
-                        "the kept grasps hold and fewer are kept; thin and flat objects lose most of theirs; ~1.5x "
-                        "the step time on the CPU (default: off, the reference's E_fc)")
+    s.add_argument("--fc-friction", type=friction_or_off, default=DEFAULT_FC_FRICTION, metavar="MU|off",
+                   help="E_fc also scores how well forces in friction cones (coefficient MU) hold the object "
+                        "against gravity in 6 directions (ForceClosure.friction), on objects at least 3 cm thick: "
+                        "more of the kept grasps hold, fewer are kept; ~1.5x the step time on the CPU, 1.3x on "
+                        "CUDA (default: %(default)s; off: the reference's E_fc)")
     s.add_argument("--validate", action="store_true",
                    help="also validate the filter-passing grasps in Newton and store the results in the stage")
     s.add_argument("--protocol", choices=PROTOCOLS, default=None,
                    help="with --validate: the validation protocol, as for dgn-warp validate (default: dexgraspnet)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def gravity_note(config, obj) -> str:
+    """How E_fc ran, for the summary: with its gravity loads, or not and why (off, or the object too thin)."""
+    import numpy as np
+
+    from dgn_warp.object_arrays import principal_thickness
+
+    term = next(t for t in config.terms if t.name == "E_fc")
+    if term.friction is None:
+        return "; E_fc: the reference's"
+    thickness = principal_thickness(np.asarray(obj.vertices, np.float64), np.asarray(obj.faces))
+    if thickness < term.min_thickness:
+        return (f"; E_fc without gravity loads: the object is {100 * thickness:.1f} cm thick, under "
+                f"{100 * term.min_thickness:g} cm")
+    return f"; E_fc with gravity loads, friction {term.friction:g}"
 
 
 def closure_rows(g, friction) -> list[tuple[str, str]]:
@@ -109,7 +126,7 @@ def cmd_synth(a) -> int:
     sel = passed if n_pass else np.ones(len(g), bool)
     which = "passed" if n_pass else "all"
     tm = result.timings  # [s]
-    fc_note = "" if a.fc_friction is None else f"; E_fc with gravity loads, friction {a.fc_friction:g}"
+    fc_note = gravity_note(cfg, obj)
     rows = [
         ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
         ("device", str(result.device)),

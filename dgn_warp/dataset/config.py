@@ -11,6 +11,7 @@ import enum
 import hashlib
 import os
 
+from dgn_warp.energy_terms import DEFAULT_FC_FRICTION
 from dgn_warp.field_ranges import POSITIVE_OR_NONE, check_fields, checked
 
 DEXGRASPNET_SCALES = (0.06, 0.08, 0.1, 0.12, 0.15)  # [m] the reference dataset's object scales
@@ -46,7 +47,7 @@ class DatasetConfig:
     closure_friction: float | None = checked(None, POSITIVE_OR_NONE)
     # E_fc's gravity-load form (ForceClosure.friction): the friction coefficient of the contacts' cones; None: off,
     # the reference's E_fc
-    fc_friction: float | None = checked(None, POSITIVE_OR_NONE)
+    fc_friction: float | None = checked(DEFAULT_FC_FRICTION, POSITIVE_OR_NONE)
 
     def __post_init__(self):
         check_fields(self)
@@ -72,7 +73,7 @@ class DatasetConfig:
                     "hand": hand, "hand_sha256": spec_hash, "dgn_warp_version": __version__}
         if self.closure_friction is not None:  # recorded only when on, so datasets made without it still resume
             settings["closure_friction"] = self.closure_friction
-        if self.fc_friction is not None:  # likewise
+        if self.fc_friction is not None:  # likewise (datasets made before it was the default had it off)
             settings["fc_friction"] = self.fc_friction
         return settings
 
