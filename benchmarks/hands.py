@@ -5,7 +5,7 @@
     python benchmarks/hands.py --hands ability --scales 0.06,0.08,0.1    # objects at several sizes
     python benchmarks/hands.py --hands allegro --pen-surface-weight 1    # E_pen sees the hand surface samples
     python benchmarks/hands.py --hands leap --surface-gate               # the gate measures them too
-    python benchmarks/hands.py --hands ability --fc-friction 0.5 --fc-weight 3   # E_fc's gravity-load form
+    python benchmarks/hands.py --hands ability --fc-friction off         # the reference's E_fc
     python benchmarks/hands.py --hands ability --seed 0,1,2              # three runs and their pooled row
     python benchmarks/hands.py --closure-friction 0.5                    # each row also with the closure test
 
@@ -24,8 +24,9 @@ ShadowHand's size. Validation runs on the filter-passing grasps only, as the pip
 compiled and warmed up before the first row, so rows time warm runs. Hands whose optional package is missing are
 listed and skipped. ``--pen-surface-weight W`` sets ``Penetration(surface_weight=W)`` and ``--surface-gate`` sets
 ``hand_surface_samples`` in both ``FilterConfig`` and ``ValidationConfig`` (both off by default).
-``--fc-friction``, ``--fc-load``, ``--fc-weight`` and ``--fc-filter-max`` set the ``ForceClosure`` fields of those
-names (``friction`` off by default: the reference's E_fc). ``--closure-friction MU`` prints, under each row (filter
+``--fc-friction MU|off``, ``--fc-load``, ``--fc-push-force``, ``--fc-weight`` and ``--fc-filter-max`` set the
+``ForceClosure`` fields of those names (``friction`` 0.5 by default, the gravity form; ``off``: the reference's
+E_fc). ``--closure-friction MU`` prints, under each row (filter
 "reference"), the same grasps under the filter with ``FilterConfig(closure_friction=MU)`` (filter "closure@MU"): the
 kept grasps whose touching links' contacts have Q1 = 0 at friction MU are dropped (``dgn_warp.contacts.selected_q1``,
 the function the synthesizer calls), their validation outcomes read from the one validation of the reference's kept

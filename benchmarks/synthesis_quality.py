@@ -6,10 +6,11 @@ penetration, and the time per optimizer step.
     python benchmarks/synthesis_quality.py --objects builtin --validate              # + the three protocols
     python benchmarks/synthesis_quality.py --objects thin --validate --fc-force-ratio 3   # an energy option
 
-The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--fc-friction``, ``--fc-load``, ``--fc-weight``,
-``--fc-filter-max``, ``--pen-point-area``, ``--pen-surface-weight``, ``--distinct-contacts``,
-``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``, ``--snap-probability``) set the matching
-fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all are off by default. ``--surface-gate``
+The option flags (``--fc-force-ratio``, ``--fc-torque-radius``, ``--fc-friction``, ``--fc-load``,
+``--fc-push-force``, ``--fc-weight``, ``--fc-filter-max``, ``--pen-point-area``, ``--pen-surface-weight``,
+``--distinct-contacts``, ``--refine-steps``, ``--refine-step-size``, ``--refine-distance-weight``,
+``--snap-probability``) set the matching fields of ``ForceClosure``, ``Penetration`` and ``AnnealingConfig``; all
+are off by default but ``--fc-friction`` (0.5, the gravity form; ``off``: the reference's E_fc). ``--surface-gate``
 sets ``hand_surface_samples`` in ``FilterConfig`` and in every protocol's ``ValidationConfig`` (off by default).
 
 With ``--validate`` the grasps that pass the filter are validated under the three protocols of
