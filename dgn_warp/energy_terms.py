@@ -90,9 +90,9 @@ class ForceClosure(EnergyTerm):
     along its principal axes) gets no gravity part: there it costs more strictly validated grasps than its
     higher hold rate wins back (of 1024 CUDA grasps the 3 mm plate's fall from 82 to 36, the 2.5 cm bowl's from
     64 to 22, the 1.5 cm flat box's from 249 to 185); 3 cm lies between the thickest shape that loses (the bowl)
-    and the thinnest measured that does not (the 6.9 cm box, 16 of 64 either way). ``push_force`` [N] (None: off) makes the load the object's weight (``density`` x its volume x 9.8 m/s^2)
-    against a contact's largest push of that many newtons, instead of ``load`` pushes whatever it weighs
-    (``push_cap``)."""
+    and the thinnest measured that does not (the 6.9 cm box, 16 of 64 either way). ``push_force`` [N] (None: off)
+    makes the load the object's weight (``density`` x its volume x 9.8 m/s^2) against a contact's largest push of
+    that many newtons, instead of ``load`` pushes whatever it weighs (``push_cap``)."""
 
     name: ClassVar[str] = "E_fc"
     unit: ClassVar[str] = "1"
@@ -129,7 +129,7 @@ class ForceClosure(EnergyTerm):
 
     def gravity_applies(self, obj) -> bool:
         """Whether the gravity-load part is added on this object (``ObjectArrays``): the form is on (``friction``)
-        and the object is at least ``min_thickness`` thick."""
+        and the object is at least ``min_thickness`` thick (``obj.thickness``, measured only when the form is on)."""
         return self.friction is not None and obj.thickness >= self.min_thickness
 
     def push_cap(self, obj) -> float:

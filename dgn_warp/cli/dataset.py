@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dgn_warp.cli.common import (DEFAULT_FC_FRICTION, DEFAULT_NUM, DEFAULT_STEPS, friction_or_off, positive_float,
-                                 positive_int)
+from dgn_warp.cli.common import DEFAULT_NUM, DEFAULT_STEPS, friction_or_off, positive_float, positive_int
+from dgn_warp.energy_terms import DEFAULT_FC_FRICTION
 
 
 def add_dataset_parser(sub) -> None:

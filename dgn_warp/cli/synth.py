@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import time
 
-from dgn_warp.cli.common import (DEFAULT_FC_FRICTION, DEFAULT_NUM, DEFAULT_OBJECT, DEFAULT_STEPS, PROTOCOLS, check_out,
-                                 default_out, fmt_table, friction_or_off, notice, positive_float, positive_int,
-                                 protocol_config, seed_arg, warn)
+from dgn_warp.cli.common import (DEFAULT_NUM, DEFAULT_OBJECT, DEFAULT_STEPS, PROTOCOLS, check_out, default_out,
+                                 fmt_table, friction_or_off, notice, positive_float, positive_int, protocol_config,
+                                 seed_arg, warn)
 from dgn_warp.cli.validate import validate_and_score, validation_rows
+from dgn_warp.energy_terms import DEFAULT_FC_FRICTION
 from dgn_warp.errors import InputError
 
 
@@ -49,18 +50,13 @@ def add_synth_parser(sub) -> None:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def gravity_note(config, obj) -> str:
+def gravity_note(config, object_arrays) -> str:
     """How E_fc ran, for the summary: with its gravity loads, or not and why (off, or the object too thin)."""
-    import numpy as np
-
-    from dgn_warp.object_arrays import principal_thickness
-
     term = next(t for t in config.terms if t.name == "E_fc")
     if term.friction is None:
         return "; E_fc: the reference's"
-    thickness = principal_thickness(np.asarray(obj.vertices, np.float64), np.asarray(obj.faces))
-    if thickness < term.min_thickness:
-        return (f"; E_fc without gravity loads: the object is {100 * thickness:.1f} cm thick, under "
+    if not term.gravity_applies(object_arrays):
+        return (f"; E_fc without gravity loads: the object is {100 * object_arrays.thickness:.1f} cm thick, under "
                 f"{100 * term.min_thickness:g} cm")
     return f"; E_fc with gravity loads, friction {term.friction:g}"
 
@@ -103,7 +99,8 @@ def cmd_synth(a) -> int:
         notice(f"compiling kernels, first run only ({device})")
     compile_kernels(device)
     t_compile = time.perf_counter() - t
-    result = Synthesizer(hand, obj, cfg, device=device).run(progress=not a.quiet)
+    synthesizer = Synthesizer(hand, obj, cfg, device=device)
+    result = synthesizer.run(progress=not a.quiet)
     g = result.grasps
     passed = g.passed_filter
     n_pass = int(passed.sum())
@@ -126,7 +123,7 @@ def cmd_synth(a) -> int:
     sel = passed if n_pass else np.ones(len(g), bool)
     which = "passed" if n_pass else "all"
     tm = result.timings  # [s]
-    fc_note = gravity_note(cfg, obj)
+    fc_note = gravity_note(cfg, synthesizer.object_arrays)
     rows = [
         ("hand / object", f"{hand.name} / {obj.name} (scale {obj.scale:g} m)"),
         ("device", str(result.device)),
