@@ -14,18 +14,6 @@ import warp as wp
 from dgn_warp.kernels.object_sdf import object_sdf_grid
 
 
-def principal_thickness(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """[m] the smallest extent of the mesh (vertices (V, 3) [m], faces (F, 3)) along the principal axes of its
-    surface (the area-weighted covariance of the face centroids)."""
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    centroid = tri.mean(axis=1)
-    d = centroid - (area[:, None] * centroid).sum(axis=0) / max(area.sum(), 1e-30)
-    axes = np.linalg.eigh(np.einsum("f,fi,fj->ij", area, d, d))[1]
-    along = vertices @ axes  # (V, 3) [m] each vertex along each principal axis
-    return float((along.max(axis=0) - along.min(axis=0)).min())
-
-
 class ObjectArrays:
     """The object on a device: a ``wp.Mesh`` (vertices [m], object frame) and its surface samples (P, 3) [m].
 
@@ -82,6 +70,12 @@ class ObjectArrays:
         return np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
 
     @functools.cached_property
+    def _face_areas(self) -> np.ndarray:
+        """(F,) [m^2] each face's area."""
+        tri = self._vertices[self._faces]
+        return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+    @functools.cached_property
     def volume(self) -> float | None:
         """[m^3] the volume the mesh encloses (signed tetrahedra from the origin), or None where it encloses none;
         computed on first use (``ForceClosure.push_force`` weighs the object with it)."""
@@ -97,7 +91,7 @@ class ObjectArrays:
         det = self._signed_tetrahedra
         if self.volume is not None:
             return (det[:, None] * tri.sum(axis=1)).sum(axis=0) / (4.0 * det.sum())
-        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        area = self._face_areas
         return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / max(area.sum(), 1e-30)
 
     @functools.cached_property
@@ -105,14 +99,17 @@ class ObjectArrays:
         """[m] the object's smallest extent along the principal axes of its surface (the area-weighted covariance
         of the face centroids): a plate's thickness, a bowl's height, a rod's diameter; computed on first use
         (``ForceClosure.min_thickness`` reads it)."""
-        return principal_thickness(self._vertices, self._faces)
+        area, centroid = self._face_areas, self._vertices[self._faces].mean(axis=1)
+        d = centroid - (area[:, None] * centroid).sum(axis=0) / max(area.sum(), 1e-30)
+        axes = np.linalg.eigh(np.einsum("f,fi,fj->ij", area, d, d))[1]
+        along = self._vertices @ axes  # (V, 3) [m] each vertex along each principal axis
+        return float((along.max(axis=0) - along.min(axis=0)).min())
 
     @functools.cached_property
     def area(self) -> float:
         """[m^2] the mesh's surface area; computed on first use (only ``Penetration.point_area`` needs it), since
         its (F, 3, 3) triangle array is the size of the mesh."""
-        tri = self._vertices[self._faces]
-        return float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
+        return float(self._face_areas.sum())
 
     @classmethod
     def upload(cls, obj, surface_points: np.ndarray, device=None) -> "ObjectArrays":

@@ -31,6 +31,13 @@ def _solve(device, pos, nrm, com=(0.0, 0.0, 0.0), scale=10.0, iterations=3000, m
     return f, _residual(f, pos, np.asarray(com), scale, load)
 
 
+def _random_contacts(rng, n, c):
+    """(n, c, 3) contact positions [m] about the origin and (n, c, 3) unit normals, roughly outward."""
+    pos = rng.normal(size=(n, c, 3)) * 0.05
+    nrm = pos / np.linalg.norm(pos, axis=2, keepdims=True) + 0.3 * rng.normal(size=(n, c, 3))
+    return pos, nrm / np.linalg.norm(nrm, axis=2, keepdims=True)
+
+
 def _residual(f, pos, com, scale, load):
     w = np.zeros((6, 3))
     w[np.arange(6), np.arange(6) // 2] = load * (1 - 2 * (np.arange(6) % 2))
@@ -42,9 +49,7 @@ def _residual(f, pos, com, scale, load):
 def test_gravity_resisting_forces_lie_in_their_cones_and_match_slsqp(device):
     rng = np.random.default_rng(3)
     n, c = 5, 4
-    pos = rng.normal(size=(n, c, 3)) * 0.05
-    nrm = pos / np.linalg.norm(pos, axis=2, keepdims=True) + 0.3 * rng.normal(size=(n, c, 3))
-    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    pos, nrm = _random_contacts(rng, n, c)
     f, residual = _solve(device, pos, nrm)
     push = -np.einsum("gjcd,gcd->gjc", f, nrm)
     friction = np.linalg.norm(f + push[..., None] * nrm[:, None], axis=-1)
@@ -146,9 +151,7 @@ def test_the_push_cap_binds_and_the_solve_scales_with_it(device):
     _, free = _solve(device, pos, nrm, load=2.0, cap=4.0)
     np.testing.assert_allclose(free, 0.0, atol=1e-6)
     rng = np.random.default_rng(5)
-    pos = rng.normal(size=(6, 4, 3)) * 0.05
-    nrm = pos / np.linalg.norm(pos, axis=2, keepdims=True) + 0.3 * rng.normal(size=(6, 4, 3))
-    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    pos, nrm = _random_contacts(rng, 6, 4)
     f, small = _solve(device, pos, nrm, load=0.5, cap=0.6)
     f2, large = _solve(device, pos, nrm, load=1.5, cap=1.8)
     assert small.max() > 0.05 and (-np.einsum("gjcd,gcd->gjc", f2, nrm)).max() > 1.0  # pushes above 1
