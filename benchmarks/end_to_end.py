@@ -66,6 +66,8 @@ def main() -> None:
     e_fc = "reference" if a.fc_friction is None else f"gravity form, friction {a.fc_friction}"
     if a.fc_push_force is not None:
         e_fc += f", push force {a.fc_push_force} N"
+    if a.fc_friction is not None and a.fc_min_thickness is not None:
+        e_fc += f", on objects at least {a.fc_min_thickness} m thick"
     print(f"device: {name}   kernel load/compile: {compile_s:.1f} s   grasps: {a.num}   steps: {a.steps}   "
           f"E_fc: {e_fc}")
     # warm-up: a tiny run per code path, so compilation and graph capture are not timed below

@@ -11,6 +11,8 @@
 #   call 3 with E2E_FC=off (or a friction) also runs end to end with that --fc-friction (E2E_FC_LIMIT s);
 #   TEST_LIMIT=0 leaves the validation tests out, and a later call (no carry) runs them:
 #   bash benchmarks/gpu_quick.sh vtests
+#   every built-in hand (after call 2; .gpu/p3 from "pack-hands"): call 3 (carry [".gpu/p2", ".gpu/p3"]) as
+#   HANDS_ARGS="--num 512 --hands ..." bash benchmarks/gpu_quick.sh hands
 # Calls follow each other within the machine's 30 s idle release: /tmp/site lasts only while it stays warm.
 set -uo pipefail
 unpack() {  # the two synthesis parts into /tmp/site, and the checkout mirrored as an installed dgn_warp
@@ -119,6 +121,31 @@ case ${1:-} in
     fi
     [ "${TEST_LIMIT:-200}" = 0 ] || bash "$0" vtests
     cat "$OUT"/e2e_cuda*.txt ;;
+  hands)
+    # every built-in hand's rows on CUDA (benchmarks/hands.py; HANDS_ARGS, e.g. "--num 512"), after a call that
+    # unpacked the synthesis parts; carry [".gpu/p2", ".gpu/p3"]: Newton's wheels, and the hands' asset files with
+    # their distributions' METADATA (.gpu/p3/hands.tar.xz, written by "pack-hands")
+    OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+    [ -d /tmp/site/newton ] || python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p2/*.whl
+    [ -f .gpu/p3/hands.tar.xz ] && tar xJf .gpu/p3/hands.tar.xz -C /tmp/site
+    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    timeout "${HANDS_LIMIT:-540}" python3 -P benchmarks/hands.py --device cuda ${HANDS_ARGS:---num 512} \
+      >> "$OUT/hands_cuda.txt" 2>&1
+    echo "hands rc=$?" >> "$OUT/hands_cuda.txt"
+    cat "$OUT"/hands_cuda.txt ;;
+  pack-hands)
+    # the built-in hands' asset files (about 5 MiB) from this machine's installed extras, and each distribution's
+    # METADATA, which the hand specs' importlib.metadata lookup needs
+    set -e
+    site=$(python3 -c "import importlib.metadata as m; print(m.distribution('ghand').locate_file(''))")
+    mkdir -p .gpu/p3
+    (cd "$site" && tar cf - --exclude=__pycache__ robosuite_models/assets/grippers/*hand.xml \
+      robosuite_models/assets/grippers/meshes/ability_hand robosuite_models/assets/grippers/meshes/schunk_svh_hand \
+      robosuite/models/assets/grippers/inspire_*.xml robosuite/models/assets/grippers/meshes/inspire_hands \
+      cmeel.prefix/share/example-robot-data/robots/allegro_hand_description ghand/assets/models \
+      ghand/assets/collision robosuite_models-*.dist-info/METADATA robosuite-*.dist-info/METADATA \
+      example_robot_data-*.dist-info/METADATA ghand-*.dist-info/METADATA) | xz -T2 -6 > .gpu/p3/hands.tar.xz
+    du -sh .gpu/p3 ;;
   vtests)
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
     export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
@@ -127,5 +154,5 @@ case ${1:-} in
       > "$OUT/cuda_validation_tests.txt" 2>&1
     echo "tests rc=$?" >> "$OUT/cuda_validation_tests.txt"
     cat "$OUT"/cuda_validation_tests.txt ;;
-  *) echo "usage: bash benchmarks/gpu_quick.sh pack|run|mini|fc|e2e|vtests" >&2; exit 2 ;;
+  *) echo "usage: bash benchmarks/gpu_quick.sh pack|pack-hands|run|mini|fc|e2e|hands|vtests" >&2; exit 2 ;;
 esac

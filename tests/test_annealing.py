@@ -96,7 +96,8 @@ def test_refinement_off_leaves_the_run_bit_identical(shadow, device):
     """refine_steps=0 (the default) runs no refinement, whatever its other fields say: the arrays equal those of a
     plain AnnealingConfig bit for bit on the CPU (the golden test pins the plain run itself). On CUDA two runs of one
     config already differ in the last digits, because float atomic sums there have no fixed order (measured on an
-    H200: one grasp of 8 off by 9e-6 m after 80 steps), so there the floats agree to 1e-4 and the rest exactly."""
+    H200: one grasp of 8 off by 9e-6 m after 80 steps), so there the floats agree to 1e-4 (the energy to 1e-5 of
+    itself) and the rest exactly."""
     plain, idx_plain = _short_run(shadow, device)
     off, idx_off = _short_run(shadow, device, refine_steps=0, refine_step_size=5e-4, refine_distance_weight=10.0)
     np.testing.assert_array_equal(idx_off, idx_plain)
@@ -106,7 +107,8 @@ def test_refinement_off_leaves_the_run_bit_identical(shadow, device):
         if device == "cpu":
             np.testing.assert_array_equal(getattr(off, name), getattr(plain, name), err_msg=name)
         else:
-            np.testing.assert_allclose(getattr(off, name), getattr(plain, name), rtol=0, atol=1e-4, err_msg=name)
+            # the energy (10-30 here) to 1e-5 of itself: an H100 gave 20.39349 against 20.39336 (6.5e-6)
+            np.testing.assert_allclose(getattr(off, name), getattr(plain, name), rtol=1e-5, atol=1e-4, err_msg=name)
 
 
 def test_refinement_fields_are_checked():

@@ -29,6 +29,7 @@ CASES = [
     ("end_to_end.py", ["--objects", "no_such_object"], "no_such_object"),
     ("end_to_end.py", ["--fc-friction", "-1"], "--fc-friction"),
     ("end_to_end.py", ["--fc-push-force", "0"], "--fc-push-force"),
+    ("synthesis_quality.py", ["--fc-min-thickness", "-0.01"], "--fc-min-thickness"),
     ("q1_cost.py", ["--num", "0"], "--num"),
     ("q1_cost.py", ["--objects", "no_such_object"], "no_such_object"),
     ("step_vs_faces.py", ["--rounds", "0"], "--rounds"),
@@ -105,7 +106,9 @@ def test_end_to_end_without_q1_validates_and_leaves_q1_out():
 @pytest.mark.parametrize("flags, says", [([], "E_fc: gravity form, friction 0.5"),
                                           (["--fc-friction", "off"], "E_fc: reference"),
                                           (["--fc-push-force", "10"],
-                                           "E_fc: gravity form, friction 0.5, push force 10.0 N")])
+                                           "E_fc: gravity form, friction 0.5, push force 10.0 N"),
+                                          (["--fc-min-thickness", "0"],
+                                           "E_fc: gravity form, friction 0.5, on objects at least 0.0 m thick")])
 def test_end_to_end_takes_e_fc_as_synth_does(flags, says):
     """`end_to_end.py` synthesizes with synth's E_fc (the gravity form at 0.5 by default, off with --fc-friction
     off, and the other --fc-* fields), and says which in its header."""

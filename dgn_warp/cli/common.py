@@ -88,9 +88,9 @@ def add_penetration_options(parser: argparse.ArgumentParser) -> None:
 
 def add_force_closure_options(parser: argparse.ArgumentParser) -> None:
     """The benchmark scripts' flags for E_fc's gravity-load form (``ForceClosure.friction``), one definition for
-    all of them: ``--fc-friction MU|off``, ``--fc-load L``, ``--fc-push-force N``, and ``--fc-weight W`` /
-    ``--fc-filter-max X`` for the term's weight and filter threshold; :func:`force_closure_fields` turns them into
-    ForceClosure fields."""
+    all of them: ``--fc-friction MU|off``, ``--fc-load L``, ``--fc-push-force N``, ``--fc-min-thickness M``, and
+    ``--fc-weight W`` / ``--fc-filter-max X`` for the term's weight and filter threshold;
+    :func:`force_closure_fields` turns them into ForceClosure fields."""
     parser.add_argument("--fc-friction", type=friction_or_off, default=DEFAULT_FC_FRICTION, metavar="MU|off",
                         help="E_fc also scores how well friction-cone forces (coefficient MU) hold the six gravity "
                              "loads (ForceClosure.friction; default: %(default)s; off: the reference's E_fc)")
@@ -99,6 +99,9 @@ def add_force_closure_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fc-push-force", type=positive_float, default=None, metavar="N",
                         help="the gravity-load form's largest push of one contact [N], against the object's weight "
                              "(ForceClosure.push_force; default: off, the load fixed at --fc-load pushes)")
+    parser.add_argument("--fc-min-thickness", type=non_negative_float, default=None, metavar="M",
+                        help="objects thinner than M [m] get no gravity-load part (ForceClosure.min_thickness; "
+                             "default 0.03; 0: every object gets it)")
     parser.add_argument("--fc-weight", type=non_negative_float, default=None, metavar="W",
                         help="E_fc's weight in the energy (ForceClosure.weight; default 1)")
     parser.add_argument("--fc-filter-max", type=non_negative_float, default=None, metavar="X",
@@ -107,8 +110,8 @@ def add_force_closure_options(parser: argparse.ArgumentParser) -> None:
 
 def force_closure_fields(args: argparse.Namespace) -> dict:
     """The ForceClosure fields set by :func:`add_force_closure_options`' flags (the unset ones left out)."""
-    fields = {"load": args.fc_load, "push_force": args.fc_push_force, "weight": args.fc_weight,
-              "filter_max": args.fc_filter_max}
+    fields = {"load": args.fc_load, "push_force": args.fc_push_force, "min_thickness": args.fc_min_thickness,
+              "weight": args.fc_weight, "filter_max": args.fc_filter_max}
     return {"friction": args.fc_friction, **{k: v for k, v in fields.items() if v is not None}}
 
 
