@@ -76,6 +76,8 @@ def main() -> None:
     ap.add_argument("--seed", type=_seeds, default=(0,), help="one seed or several, comma-separated (default: 0)")
     ap.add_argument("--scales", type=_radii, default=None,
                     help="comma-separated object radii [m] (default: each hand's own object_scale)")
+    ap.add_argument("--object-points", type=positive_int, default=None, metavar="P",
+                    help="E_pen's object surface samples (SynthesisConfig.object_points; default 2000)")
     ap.add_argument("--closure-friction", type=positive_float, default=None, metavar="MU",
                     help="also print each row under the filter's closure test at this friction (default: off)")
     add_penetration_options(ap)
@@ -117,7 +119,8 @@ def main() -> None:
     compile_kernels(device)
     names = a.hands.split(",") if a.hands else builtin_hands()
     machine = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
-    print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {','.join(map(str, a.seed))}")
+    print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {','.join(map(str, a.seed))}   "
+          f"object points: {a.object_points or SynthesisConfig().object_points}")
     print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'seed':>4} {'filter':>11} {'filter %':>9} {'kept':>5} "
           f"{'strict % kept':>14} "
           f"{'95 % interval':>13} {'strict % all':>13} {'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}",
@@ -156,7 +159,8 @@ def main() -> None:
             labels = ("reference",) + (() if a.closure_friction is None else (f"closure@{a.closure_friction:g}",))
             pooled = {label: [] for label in labels}  # per seed: kept, strict, E_fc and max pen of the kept, times
             for seed in a.seed:
-                cfg = SynthesisConfig(num_grasps=a.num, seed=seed, annealing=AnnealingConfig(steps=a.steps),
+                points = {} if a.object_points is None else {"object_points": a.object_points}
+                cfg = SynthesisConfig(num_grasps=a.num, seed=seed, annealing=AnnealingConfig(steps=a.steps), **points,
                                       terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
                 t = time.perf_counter()
                 g = synthesize(hand, obj, cfg, device=device, progress=False).grasps

@@ -34,6 +34,11 @@ class Stream(enum.IntEnum):
     CONTACT_RESAMPLING = 5  # per grasp, in the kernel: which contacts are redrawn at each step, and to what
     METROPOLIS = 6  # per grasp, in the kernel: the acceptance draw at each step
     INITIAL_ROLL = 7  # per grasp: whether InitConfig.pinch_roll rolls it, which way round, and its jitter
+    # per job: E_pen's object surface samples. Their own stream, never the bare seed: the validator's penetration
+    # gate draws its samples with seed 0, and at seed 0 the two sets would be the same points, so that a kept grasp
+    # pressing between them would pass both tests by construction (benchmarks/RESULTS.md, "The validator's
+    # penetration points")
+    OBJECT_POINTS = 8
 
 
 def _mix(x: np.ndarray) -> np.ndarray:

@@ -46,9 +46,10 @@ _ALLEGRO = OnboardConfig(pose_overrides=(("joint_12.0", 1.1), ("joint_13.0", 0.2
 _ROBOSUITE_INSTALL = "pip install --no-deps 'robosuite>=1.5,<2'"
 
 # The four hands whose thumb opposes the fingers across less than the ShadowHand's (a 10.7 cm mug body is at the
-# edge of their reach) default to objects of 0.07 m radius: there every one of them holds >= 50 % of its kept
+# edge of their reach) default to objects of 0.07 m radius: there every one of them held >= 50 % of its kept
 # grasps on the mug and the bottle, against 0-43 % at 0.1 m (benchmarks/RESULTS.md, "The four short hands on
-# smaller objects" and "Every built-in hand at its own object size").
+# smaller objects" and "Every built-in hand at its own object size"; both measured at seed 0, where E_pen then
+# shared the validator's penetration points, which flattered the rows: "The validator's penetration points").
 SHORT_HAND_OBJECT_SCALE = 0.07
 _SHORT = OnboardConfig(object_scale=SHORT_HAND_OBJECT_SCALE)
 

@@ -17,6 +17,7 @@ CASES = [
     ("hands.py", ["--steps", "-1"], "--steps"),
     ("hands.py", ["--scales", "0"], "--scales"),
     ("hands.py", ["--seed", "1,1"], "--seed"),
+    ("hands.py", ["--object-points", "0"], "--object-points"),
     ("hands.py", ["--seed", "0,x"], "--seed"),
     ("hands.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),
     ("synthesis_quality.py", ["--pen-surface-weight", "-1"], "--pen-surface-weight"),

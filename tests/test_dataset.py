@@ -367,7 +367,7 @@ def test_the_gravity_form_of_e_fc_runs_in_every_job_and_must_match_on_resume(tmp
     """`dataset --fc-friction 0.7`: each job synthesizes with ForceClosure(friction=0.7) (its stage's poses equal
     the library's run with that config and the job's object code, and not the reference E_fc's), the records carry
     the friction, and resuming with the default's (0.5) or with it off is refused in one line naming
-    fc_friction."""
+    fc_friction, the off value shown as "off"."""
     import dgn_warp as dgn
     from dgn_warp.pipeline.synthesizer import Synthesizer
 
@@ -380,10 +380,11 @@ def test_the_gravity_form_of_e_fc_runs_in_every_job_and_must_match_on_resume(tmp
                             code="box").run(progress=False).grasps for mu in (None, 0.7)}
     np.testing.assert_allclose(stored.joint_positions, runs[0.7].joint_positions, rtol=0, atol=1e-6)
     assert not np.allclose(stored.joint_positions, runs[None].joint_positions, atol=1e-4)
-    for extra in ([], ["--fc-friction", "off"]):
+    for extra, says in (([], "this run: 0.5"), (["--fc-friction", "off"], "this run: off")):
         rc = cli_main(["dataset", "box", "--out", out, *settings, *extra])
         err = capsys.readouterr().err.strip().splitlines()
-        assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "fc_friction" in err[0], err
+        assert rc == 2 and len(err) == 1 and "other settings" in err[0] and "fc_friction = 0.7" in err[0], err
+        assert says in err[0], err
 
 
 @pytest.mark.parametrize("field,bad", [("closure_friction", 0.0), ("fc_friction", -0.5)])

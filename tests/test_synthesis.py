@@ -136,3 +136,27 @@ def test_the_closure_test_drops_exactly_the_kept_grasps_without_force_closure(sh
     q1 = with_q1(shadow, obj, plain, plain.passed_filter, friction=0.5).q1
     np.testing.assert_allclose(closed.closure_q1[tested], q1[tested], rtol=1e-6)
     assert (closed.closure_q1[tested] >= 0).all()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_e_pen_samples_the_object_apart_from_the_validators_gate(shadow, seed):
+    """E_pen's object surface samples come from their own random stream, never the bare seed: the validator's
+    penetration gate samples the surface with seed 0 (``Validator``'s default), and a synthesis at seed 0 with the
+    same 2000 points would keep grasps pressed between them that the gate, blind at the same places, then passes.
+    The samples are the same for the same job and differ between seeds."""
+    from dgn_warp.pipeline.synthesizer import Synthesizer
+    from dgn_warp.validation import ValidationConfig
+
+    obj = load_object("mug")
+    cfg = SynthesisConfig(num_grasps=2, seed=seed)
+    points = Synthesizer(shadow, obj, cfg, device="cpu").object_arrays.surface_points.numpy()
+    gate = sample_surface_points(obj, ValidationConfig().surface_points, seed=0)
+    assert points.shape == gate.shape
+    # nearest gate point to each E_pen point: a shared set would put every one at distance 0
+    nearest = np.min(np.linalg.norm(points[:, None, :] - gate[None, :, :].astype(np.float32), axis=2), axis=1)
+    assert np.mean(nearest < 1e-6) < 0.01, np.mean(nearest < 1e-6)
+    again = Synthesizer(shadow, obj, cfg, device="cpu").object_arrays.surface_points.numpy()
+    np.testing.assert_array_equal(points, again)
+    other = SynthesisConfig(num_grasps=2, seed=seed + 2)
+    other_points = Synthesizer(shadow, obj, other, device="cpu").object_arrays.surface_points.numpy()
+    assert not np.array_equal(points, other_points)

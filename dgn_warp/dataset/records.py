@@ -53,8 +53,10 @@ def check_settings(out: str, records: dict[str, dict], settings: dict) -> None:
         if other != settings:
             other = other if isinstance(other, dict) else {}
             key = next((k for k in [*settings, *other] if other.get(k) != settings.get(k)), "settings")
-            raise InputError(out, f"holds a dataset made with other settings ({what}: {key} = {other.get(key)!r}, "
-                                  f"this run: {settings.get(key)!r}); use another --out")
+            # a key is left out of the settings only where its option is off (DatasetConfig.settings)
+            shown = lambda d: repr(d[key]) if key in d else "off"  # noqa: E731
+            raise InputError(out, f"holds a dataset made with other settings ({what}: {key} = {shown(other)}, "
+                                  f"this run: {shown(settings)}); use another --out")
 
 
 def remove_stale_temporaries(out: str) -> int:

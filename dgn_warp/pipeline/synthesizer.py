@@ -89,11 +89,12 @@ class Synthesizer:
         t0 = time.perf_counter()
         self.hand, self.obj, self.config = hand, obj, config
         self.device = device = wp.get_device(device)
-        surface = sample_surface_points(obj, config.object_points, seed=config.seed)
+        self.job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
+        points_seed = job_stream_seed(self.job, Stream.OBJECT_POINTS)
+        surface = sample_surface_points(obj, config.object_points, seed=points_seed)
         self.object_arrays = ObjectArrays.upload(obj, surface, device)
         self.hand_arrays = HandArrays.upload(hand, device)
         self.num_grasps = n_total = int(config.num_grasps)
-        self.job = job_key(config.seed, object_code(obj) if code is None else code, obj.scale)
         self.anchors = PalmAnchors.build(obj, n_total,
                                          seed=job_stream_seed(self.job, Stream.PALM_ANCHORS), config=config.init)
         self.bytes_per_grasp = memory_per_grasp(self.hand_arrays, self.object_arrays, config.annealing.n_contact,

@@ -64,8 +64,9 @@ class Validator:
     ``q1_friction``: the friction coefficient of the Q1 computed for every selected grasp, None for no Q1.
     ``object_parts``: (vertices (K, 3) [m], faces (M, 3)) convex colliders (default: the object's cached CoACD
     decomposition, :func:`dgn_warp.convex_parts.convex_decomposition`). ``surface_points``: (P, 3) [m] object surface
-    samples of the penetration gate (default: ``config.surface_points`` farthest-point samples, seed 0). Both are
-    computed on first need, so a call that simulates nothing never decomposes the object.
+    samples of the penetration gate (default: ``config.surface_points`` farthest-point samples, seed 0; synthesis
+    draws E_pen's from another stream, so the gate does not share the points the optimizer pressed between). Both
+    are computed on first need, so a call that simulates nothing never decomposes the object.
     """
 
     def __init__(self, hand: HandModel, obj, config: ValidationConfig = ValidationConfig(), *, device=None,
