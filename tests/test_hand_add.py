@@ -3,7 +3,6 @@ primitives fitted to meshes, palm frame, open pose, couplings, candidates, spher
 own numbers and yourdfpy, then synth and validate on the spec it wrote, with no edits in between."""
 
 import json
-import math
 import os
 
 import numpy as np
