@@ -212,14 +212,16 @@ def test_short_synthesis_passes_some_grasps_and_validation_runs(name):
 
     hand = load_hand(name, visuals=False)
     obj = load_object("mug", scale=0.1)
-    res = synthesize(hand, obj, SynthesisConfig(num_grasps=16, seed=0, annealing=AnnealingConfig(steps=3000)),
+    # 32 grasps: LEAP keeps 10-20 % at 3000 steps, so 16 kept none at some seeds (0 of 16 at seed 0 once E_pen's
+    # points came from their own stream); 32 keep none at 15 % with probability 0.006
+    res = synthesize(hand, obj, SynthesisConfig(num_grasps=32, seed=0, annealing=AnnealingConfig(steps=3000)),
                      device="cpu", progress=False)
     g = res.grasps
     assert np.isfinite(g.energy).all()
     if name in LOW_PASS_RATE:  # known shortfall (README, "The hand"): check the pipeline runs, on the best grasps
         candidates = np.arange(len(g))
     else:
-        assert g.passed_filter.sum() >= 1, f"{name}: no grasp of 16 passed the filter in 3000 steps"
+        assert g.passed_filter.sum() >= 1, f"{name}: no grasp of 32 passed the filter in 3000 steps"
         candidates = np.flatnonzero(g.passed_filter)
     # the 4 lowest-energy candidates: the penetration gate may turn one away (a grasp off the filter can be 2 mm
     # deep), and then it is not simulated and keeps NaN displacements, as Validator.validate documents
