@@ -128,7 +128,9 @@ def test_the_filter_and_the_validator_take_the_surface_samples_when_asked(shadow
     obj = dgn.load_object("mug", scale=0.1)
     runs = {}
     for on in (False, True):
-        config = dgn.SynthesisConfig(num_grasps=8, seed=1, annealing=dgn.AnnealingConfig(steps=40),
+        # seed 4: one of these 8 poses has a rim 0.47 mm deeper by the samples than by the object's points, and
+        # every depth is the hand spheres' (the same by the validator's points as by E_pen's own)
+        config = dgn.SynthesisConfig(num_grasps=8, seed=4, annealing=dgn.AnnealingConfig(steps=40),
                                      filter=dgn.FilterConfig(hand_surface_samples=on, max_penetration=0.01))
         config = config.with_term("E_fc", friction=None)
         runs[on] = dgn.synthesize(shadow, obj, config, device="cpu", progress=False).grasps
