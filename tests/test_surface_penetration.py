@@ -120,26 +120,31 @@ def test_gate_finds_a_penetration_between_the_object_points(shadow, device):
 def test_the_filter_and_the_validator_take_the_surface_samples_when_asked(shadow):
     """``FilterConfig.hand_surface_samples`` and ``ValidationConfig.hand_surface_samples`` reach the measure: the
     same poses, a depth at least as large everywhere and larger somewhere, and the filter keeps no grasp it did
-    not keep before. (Short runs on the mug with the reference's E_fc, whose early ShadowHand poses reach into the
-    rim: the poses are only the measure's input here.)"""
+    not keep before; the validator, given E_pen's object points, measures what the filter did. (Short runs on the
+    mug with the reference's E_fc, whose early ShadowHand poses reach into the rim: the poses are only the
+    measure's input here.)"""
     import dgn_warp as dgn
+    from dgn_warp.pipeline.synthesizer import Synthesizer
     from dgn_warp.pipeline.validator import Validator
 
     obj = dgn.load_object("mug", scale=0.1)
     runs = {}
     for on in (False, True):
-        # seed 4: one of these 8 poses has a rim 0.47 mm deeper by the samples than by the object's points, and
-        # every depth is the hand spheres' (the same by the validator's points as by E_pen's own)
+        # seed 4: one of these 8 poses has a rim 0.5-1.2 mm deeper by the samples than by the object's points
+        # (measured at the newest and at the lowest supported versions)
         config = dgn.SynthesisConfig(num_grasps=8, seed=4, annealing=dgn.AnnealingConfig(steps=40),
                                      filter=dgn.FilterConfig(hand_surface_samples=on, max_penetration=0.01))
         config = config.with_term("E_fc", friction=None)
-        runs[on] = dgn.synthesize(shadow, obj, config, device="cpu", progress=False).grasps
+        synthesizer = Synthesizer(shadow, obj, config, device="cpu")
+        runs[on] = synthesizer.run(progress=False).grasps
     off, on = runs[False], runs[True]
     np.testing.assert_array_equal(off.joint_positions, on.joint_positions)
     assert np.all(on.max_penetration >= off.max_penetration - 1e-7)
     assert np.any(on.max_penetration > off.max_penetration + 1e-4), (off.max_penetration, on.max_penetration)
     assert not np.any(on.passed_filter & ~off.passed_filter)
+    points = synthesizer.object_arrays.surface_points.numpy()  # E_pen's, the same in both runs (one job)
     depth = {flag: Validator(shadow, obj, dgn.ValidationConfig(hand_surface_samples=flag), device="cpu",
-                             q1_friction=None).penetration_depth(off) for flag in (False, True)}
+                             q1_friction=None, surface_points=points).penetration_depth(off)
+             for flag in (False, True)}
     np.testing.assert_allclose(depth[False], off.max_penetration, atol=1e-6)
     np.testing.assert_allclose(depth[True], on.max_penetration, atol=1e-6)
