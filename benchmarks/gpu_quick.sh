@@ -15,6 +15,9 @@
 #   HANDS_ARGS="--num 512 --hands ..." bash benchmarks/gpu_quick.sh hands
 # Calls follow each other within the machine's 30 s idle release: /tmp/site lasts only while it stays warm.
 set -uo pipefail
+site_env() {  # the unpacked site and the mirrored checkout on the path, the caches on the machine
+  export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+}
 unpack() {  # the two synthesis parts into /tmp/site, and the checkout mirrored as an installed dgn_warp
   OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/site
   cat /tmp/gpu-parts/gpart.0 .gpu/p1/gpart.1 | xz -d -T4 | tar x -C /tmp/site
@@ -23,7 +26,7 @@ unpack() {  # the two synthesis parts into /tmp/site, and the checkout mirrored 
   # the checkout's own dgn_warp/ does not hide the mirror
   mkdir -p /tmp/pkg && rm -rf /tmp/pkg/dgn_warp && cp -r dgn_warp /tmp/pkg/
   for d in kernels hands stages; do ln -s "$PWD/$d" "/tmp/pkg/dgn_warp/$d"; done
-  export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+  site_env
   { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; date -u; } > "$OUT/gpu.txt" 2>&1
 }
 case ${1:-} in
@@ -109,7 +112,7 @@ case ${1:-} in
   e2e)
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
     python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p2/*.whl
-    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    site_env
     # Q1 is left out: it runs on the host per validated grasp (benchmarks/q1_cost.py), minutes for thousands
     timeout "${E2E_LIMIT:-330}" python3 -P benchmarks/end_to_end.py --device cuda --no-q1 --worlds-per-batch 6144 \
       ${E2E_ARGS:---num 4096 --steps 6000 --objects mug,bottle} > "$OUT/e2e_cuda.txt" 2>&1
@@ -128,7 +131,7 @@ case ${1:-} in
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
     [ -d /tmp/site/newton ] || python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/p2/*.whl
     [ -f .gpu/p3/hands.tar.xz ] && tar xJf .gpu/p3/hands.tar.xz -C /tmp/site
-    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    site_env
     timeout "${HANDS_LIMIT:-540}" python3 -P benchmarks/hands.py --device cuda ${HANDS_ARGS:---num 512} \
       >> "$OUT/hands_cuda.txt" 2>&1
     echo "hands rc=$?" >> "$OUT/hands_cuda.txt"
@@ -148,7 +151,7 @@ case ${1:-} in
     du -sh .gpu/p3 ;;
   vtests)
     OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
-    export PYTHONPATH=/tmp/site:/tmp/pkg PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache DGN_WARP_CACHE=/tmp/dgncache
+    site_env
     timeout "${TEST_LIMIT:-200}" python3 -P -m pytest -q -p no:cacheprovider --continue-on-collection-errors \
       tests/test_kinematics.py tests/test_validation.py -k cuda --durations=15 \
       > "$OUT/cuda_validation_tests.txt" 2>&1

@@ -119,8 +119,9 @@ def main() -> None:
     compile_kernels(device)
     names = a.hands.split(",") if a.hands else builtin_hands()
     machine = device.name if device.is_cuda else f"cpu ({os.cpu_count()} cores)"
+    object_points = a.object_points or SynthesisConfig().object_points
     print(f"device: {machine}   grasps: {a.num}   steps: {a.steps}   seed: {','.join(map(str, a.seed))}   "
-          f"object points: {a.object_points or SynthesisConfig().object_points}")
+          f"object points: {object_points}")
     print(f"{'hand':>13} {'object':>7} {'scale m':>7} {'seed':>4} {'filter':>11} {'filter %':>9} {'kept':>5} "
           f"{'strict % kept':>14} "
           f"{'95 % interval':>13} {'strict % all':>13} {'E_fc':>7} {'max pen mm':>11} {'synth s':>8} {'valid s':>8}",
@@ -159,9 +160,8 @@ def main() -> None:
             labels = ("reference",) + (() if a.closure_friction is None else (f"closure@{a.closure_friction:g}",))
             pooled = {label: [] for label in labels}  # per seed: kept, strict, E_fc and max pen of the kept, times
             for seed in a.seed:
-                points = {} if a.object_points is None else {"object_points": a.object_points}
-                cfg = SynthesisConfig(num_grasps=a.num, seed=seed, annealing=AnnealingConfig(steps=a.steps), **points,
-                                      terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
+                cfg = SynthesisConfig(num_grasps=a.num, seed=seed, annealing=AnnealingConfig(steps=a.steps),
+                                      object_points=object_points, terms=terms, filter=FilterConfig(hand_surface_samples=a.surface_gate))
                 t = time.perf_counter()
                 g = synthesize(hand, obj, cfg, device=device, progress=False).grasps
                 t_synth = time.perf_counter() - t
